@@ -136,3 +136,33 @@ def test_unknown_frames_and_bad_base_pose() -> None:
         hsc.Arm.from_urdf(ROBOTS_DIR / "viper650.urdf", tool_frame="camera_optical", base_pose=2 * np.eye(4))
     with pytest.raises(hsc.ModelError, match="does not exist"):
         hsc.Arm.from_urdf(ROBOTS_DIR / "viper650.urdf", tool_frame="camera_optical", locked_joints={"x": 0.0})
+
+
+ONE_JOINT_URDF = """<robot name="one">
+  <link name="base"/>
+  <link name="l1"><collision><origin xyz="0.2 0 0"/><geometry><box size="0.4 0.05 0.05"/></geometry></collision></link>
+  <link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
+  <joint name="jt" type="fixed"><parent link="l1"/><child link="tool"/><origin xyz="0.4 0 0"/></joint>
+</robot>
+"""
+
+
+def test_one_joint_arm_is_supported(tmp_path: Path, system: hsc.DualArmSystem) -> None:
+    """A 1-joint arm (Pinocchio hands its (6, 1) Jacobian back as (6,)) gives the same
+    kinematics as finite differences, and its cost and gradient are finite."""
+    arm = hsc.Arm.from_urdf(_write(tmp_path, ONE_JOINT_URDF), tool_frame="tool",
+                            base_pose=system.arm_a.T_world_base)
+    assert arm.dof == 1
+    q, h = np.array([0.3]), 1e-6
+    kin = arm.kinematics(q)
+    assert kin.J_tool.shape == (6, 1) and kin.dJ_tool_dq.shape == (1, 6, 1)
+    dp = (arm.tool_pose(q + h)[:3, 3] - arm.tool_pose(q - h)[:3, 3]) / (2 * h)
+    assert np.allclose(kin.J_tool[:3, 0], dp, atol=1e-6)
+    assert np.allclose(np.linalg.norm(kin.J_tool[:3, 0]), 0.4)  # tool 0.4 m from the axis
+    dJ = (arm.kinematics(q + h).J_tool - arm.kinematics(q - h).J_tool) / (2 * h)
+    assert np.allclose(kin.dJ_tool_dq[0], dJ, atol=1e-5)
+    one = hsc.DualArmSystem(arm, system.arm_b, system.environment, system.params)
+    H, ga, gb = one.cost.value_and_grad(q, system.arm_b.mid_configuration())
+    assert np.isfinite(H) and ga.shape == (1,) and np.all(np.isfinite(ga)) and gb.shape == (6,)

@@ -181,7 +181,8 @@ class Arm:
         pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
         pin.computeJointKinematicHessians(model, data, q)
         pin.updateFramePlacement(model, data, self._tool_id)
-        J_spatial = data.J  # (6, n) WORLD convention: [v at world origin; w]
+        # (6, n) WORLD convention: [v at world origin; w]; the binding hands a 1-dof arm's back as (6,)
+        J_spatial = np.asarray(data.J).reshape(6, self.dof)
         T_world_tool = data.oMf[self._tool_id].homogeneous
         # Pinocchio's binding hands the Hessian tensor back with its buffer in (k, column, row)
         # order: d J_spatial[row, col] / dq_k (checked against finite differences by the tests).
