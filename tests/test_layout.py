@@ -74,3 +74,56 @@ def test_bad_configuration_entries(tmp_path):
     path.write_text(PAPER_LAYOUT.read_text().replace("q_a = [0.0, -1.570796", "q_a = 3 #"))
     with pytest.raises(hsc.LayoutError, match="q_a and q_b"):
         hsc.load_layout(path)
+
+
+@pytest.mark.parametrize("change,message", [
+    (("base_rpy = [0.0, 0.0, -1.5707963267948966]", "base_rpi = [0.0, 0.0, -1.5707963267948966]"),
+     r"\[arm_b\]: unknown key base_rpi"),
+    (('name = "paper"', 'name = "paper"\nfriction = 3'), "layout: unknown key friction"),
+    (("normal = [0.0, 0.0, 1.0]", "normal = [0.0, 0.0, 1.0]\nnormals = 1"),
+     r"obstacle #1 \(floor\): unknown key normals"),
+    (("friction = 0.9\n\n[object.parallelepiped]", "friction = 0.9\nmas = 1\n\n[object.parallelepiped]"),
+     "object.cube: unknown key mas"),
+    (("[configuration.grasp]\n", "[configuration.grasp]\nq_c = [1]\n"), "configuration.grasp: unknown key q_c"),
+])
+def test_unknown_layout_keys_are_refused(tmp_path, change, message):
+    """A typo (base_rpi for base_rpy) is an error naming the key, not a silently ignored entry."""
+    text = PAPER_LAYOUT.read_text()
+    assert change[0] in text
+    path = tmp_path / "scene.toml"
+    path.write_text(text.replace(*change, 1))
+    with pytest.raises(hsc.LayoutError, match=message):
+        hsc.load_layout(path)
+
+
+@pytest.mark.parametrize("change,message", [
+    (("[object.cube]", "[object.ball]"), r"no \[object.cube\]"),
+    (("[configuration.home]", "[configuration.start]"), r"no \[configuration.home\]"),
+    (("q_a = [0.0, -1.570796, 3.141593, 0.0, 1.570796, 0.0]", "q_a = [0.0, -1.570796, 3.141593]"),
+     "configuration.home.q_a has 3 entries, the arm has 6 joints"),
+])
+def test_trial_needs_are_checked_at_start_up(tmp_path, change, message):
+    """Layouts that load but cannot run a trial are refused by run_trial and by run_study before
+    any trial runs (no study folder), with what is missing."""
+    from hsc.layout import check_trial_layout
+    from hsc.study.runner import run_study
+    from hsc.trial import run_trial
+
+    path = tmp_path / "scene.toml"
+    path.write_text(PAPER_LAYOUT.read_text().replace(*change, 1))
+    system = hsc.paper_system(layout=path)
+    with pytest.raises(hsc.LayoutError, match=message):
+        check_trial_layout(system.layout, system.arm_a.dof, system.arm_b.dof)
+    with pytest.raises(hsc.LayoutError, match=message):
+        run_trial("SHR", system=system, timeout=0.05)
+    with pytest.raises(hsc.LayoutError, match=message):
+        run_study(tmp_path / "study", 1, layout=path, executor="serial", progress=False)
+    assert not (tmp_path / "study").exists()
+
+
+def test_paper_layout_is_trial_ready(system):
+    from hsc.layout import check_trial_layout
+
+    check_trial_layout(system.layout, 6, 6)
+    with pytest.raises(hsc.LayoutError, match="q_b has 6 entries, the arm has 7"):
+        check_trial_layout(system.layout, 6, 7)

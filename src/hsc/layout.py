@@ -75,6 +75,27 @@ class SceneLayout:
     raw: dict[str, Any]
 
 
+# The keys each table may hold: anything else is a typo (``base_rpi``) and refused, as in parameter files.
+TOP_KEYS = frozenset({"name", "arm_a", "arm_b", "obstacle", "object", "configuration"})
+ARM_KEYS = frozenset({"urdf", "spheres", "tool_frame", "flange_frame", "base_xyz", "base_rpy",
+                      "environment_exclude_links", "locked_joints"})
+OBSTACLE_KEYS = {"plane": frozenset({"type", "name", "point", "normal"}),
+                 "box": frozenset({"type", "name", "centre", "half_extents", "rpy"})}
+OBJECT_KEYS = frozenset({"size", "position", "mass", "friction"})
+CONFIGURATION_KEYS = frozenset({"q_a", "q_b"})
+
+# What a trial (hsc trial, hsc study, hsc teleop) needs of a layout besides the arms
+TRIAL_OBJECTS = ("cube", "parallelepiped")  # A's object to grasp, B's target to keep in view
+TRIAL_CONFIGURATION = "home"  # the start of every trial
+
+
+def _check_keys(data: dict[str, Any], allowed: frozenset[str], where: str) -> None:
+    unknown = sorted(str(k) for k in data if k not in allowed)
+    if unknown:
+        raise LayoutError(f"{where}: unknown key{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}; "
+                          f"valid: {', '.join(sorted(allowed))}")
+
+
 def _vector(data: dict[str, Any], key: str, n: int, where: str, default: list[float] | None = None) -> np.ndarray:
     value = data.get(key, default)
     if value is None:
@@ -107,6 +128,7 @@ def _resolve(name: str, folder: Path, where: str) -> Path:
 def _arm(data: Any, where: str, folder: Path) -> ArmLayout:
     if not isinstance(data, dict):
         raise LayoutError(f"missing table [{where}]")
+    _check_keys(data, ARM_KEYS, f"[{where}]")
     spheres = _string(data, "spheres", where, required=False)
     exclude = data.get("environment_exclude_links", [])
     if not isinstance(exclude, list) or not all(isinstance(x, str) for x in exclude):
@@ -132,6 +154,8 @@ def _obstacle(data: Any, k: int) -> Obstacle:
         raise LayoutError(f"{where} must be a table")
     name = str(_string(data, "name", where))
     kind = data.get("type")
+    if kind in OBSTACLE_KEYS:
+        _check_keys(data, OBSTACLE_KEYS[kind], f"{where} ({name})")
     if kind == "plane":
         return Plane(name, _vector(data, "point", 3, where), _vector(data, "normal", 3, where))
     if kind == "box":
@@ -144,6 +168,7 @@ def _object(name: str, data: Any) -> SceneObject:
     where = f"object.{name}"
     if not isinstance(data, dict):
         raise LayoutError(f"{where} must be a table")
+    _check_keys(data, OBJECT_KEYS, where)
     size = _vector(data, "size", 3, where)
     mass = data.get("mass", 0.1)
     friction = data.get("friction", 0.8)
@@ -183,6 +208,7 @@ def apply_overrides(raw: dict[str, Any], overrides: dict[str, Any]) -> dict[str,
 
 def parse_layout(raw: dict[str, Any], folder: Path, source: Path | None = None) -> SceneLayout:
     """Validate a raw layout dict (as read from TOML) into a :class:`SceneLayout`."""
+    _check_keys(raw, TOP_KEYS, "layout")
     obstacles = raw.get("obstacle", [])
     if not isinstance(obstacles, list):
         raise LayoutError("obstacle must be an array of tables ([[obstacle]])")
@@ -197,6 +223,7 @@ def parse_layout(raw: dict[str, Any], folder: Path, source: Path | None = None) 
         where = f"configuration.{name}"
         if not (isinstance(entry, dict) and isinstance(entry.get("q_a"), list) and isinstance(entry.get("q_b"), list)):
             raise LayoutError(f"{where} needs q_a and q_b as lists of joint values")
+        _check_keys(entry, CONFIGURATION_KEYS, where)
         configurations[name] = (_vector(entry, "q_a", len(entry["q_a"]), where),
                                 _vector(entry, "q_b", len(entry["q_b"]), where))
     return SceneLayout(
@@ -209,6 +236,22 @@ def parse_layout(raw: dict[str, Any], folder: Path, source: Path | None = None) 
         configurations=configurations,
         raw=raw,
     )
+
+
+def check_trial_layout(layout: SceneLayout, dof_a: int, dof_b: int) -> None:
+    """LayoutError unless ``layout`` has what a trial needs: the objects of :data:`TRIAL_OBJECTS`,
+    the configuration :data:`TRIAL_CONFIGURATION`, and every configuration sized to the arms
+    (``dof_a``, ``dof_b`` joints). Run at start-up so a study does not fail every trial."""
+    problems = [f"no [object.{name}]" for name in TRIAL_OBJECTS if name not in layout.objects]
+    if TRIAL_CONFIGURATION not in layout.configurations:
+        problems.append(f"no [configuration.{TRIAL_CONFIGURATION}]")
+    for name, (q_a, q_b) in layout.configurations.items():
+        for arm, q, dof in (("q_a", q_a, dof_a), ("q_b", q_b, dof_b)):
+            if len(q) != dof:
+                problems.append(f"configuration.{name}.{arm} has {len(q)} entries, the arm has {dof} joints")
+    if problems:
+        where = layout.source if layout.source is not None else layout.name
+        raise LayoutError(f"layout {where} cannot run a trial: {'; '.join(problems)}")
 
 
 def load_layout(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> SceneLayout:

@@ -37,6 +37,7 @@ from hsc.conditions import ALL_CONDITIONS, Condition
 from hsc.control.controller import SharedController
 from hsc.errors import HscError, InvalidParameter, LayoutError
 from hsc.human import SimulatedOperator, SubjectProfile, sample_subject
+from hsc.layout import check_trial_layout
 from hsc.loop import ClosedLoop, LoopConfig, TickLog
 from hsc.master import DeviceProfile
 from hsc.params import CollisionParams, ControlParams, CostParams, SystemParams
@@ -188,6 +189,8 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
         if system.layout is None:
             raise InvalidParameter("system has no layout; cannot rebuild it with new params")
         system = system_from_layout(system.layout, params)
+    if system.layout is not None:
+        check_trial_layout(system.layout, system.arm_a.dof, system.arm_b.dof)
     params = system.params
     rates = rates or SimRates()
     profile = sample_subject(subject, seed)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import json
+import math
 import multiprocessing
 import os
 import signal
@@ -337,8 +338,9 @@ def study_config(subjects: int, *, seed: int = 0, params: SystemParams | str | P
         params = STUDY_PARAMS
     if not isinstance(params, SystemParams):
         raise InvalidParameter(f"params must be a SystemParams or a TOML path, got {type(params).__name__}")
-    if isinstance(timeout, bool) or not isinstance(timeout, int | float) or not timeout > 0:
-        raise InvalidParameter(f"timeout must be a positive number of seconds, got {timeout!r}")
+    if isinstance(timeout, bool) or not isinstance(timeout, int | float) or not (math.isfinite(timeout)
+                                                                                 and timeout > 0):
+        raise InvalidParameter(f"timeout must be a finite number of seconds > 0, got {timeout!r}")
     toml = params.to_toml()
     layout_path = Path(layout).resolve() if layout is not None else PAPER_LAYOUT
     if not layout_path.is_file():
@@ -351,6 +353,16 @@ def study_config(subjects: int, *, seed: int = 0, params: SystemParams | str | P
         param_hash=hashlib.sha256(toml.encode()).hexdigest(), layout=str(layout) if layout is not None else "paper",
         layout_hash=_file_hash(layout_path), rates_json=json.dumps(rates_dict, sort_keys=True),
         trial_fn=function_path(trial_fn or DEFAULT_TRIAL_FN), package_version=__version__)
+
+
+def _check_study_layout(layout: str | Path | None, params: Any) -> None:
+    """What every trial needs of the layout, checked once at start-up (LayoutError), not in each trial."""
+    from hsc.layout import check_trial_layout
+    from hsc.system import paper_system
+
+    system = paper_system(params=params if isinstance(params, SystemParams) else None, layout=layout)
+    assert system.layout is not None
+    check_trial_layout(system.layout, system.arm_a.dof, system.arm_b.dof)
 
 
 def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: SystemParams | str | Path | None = None,
@@ -383,6 +395,7 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
                                    "module-level function or executor='serial'")
     if isinstance(trial_fn, str):
         resolve_trial_fn(trial_fn)  # fail early, in this process, on a wrong name
+    _check_study_layout(layout, params)
     config = study_config(subjects, seed=seed, params=params, practice=practice, timeout=timeout, layout=layout,
                           rates=rates, trial_fn=trial_fn, seed_scheme=seed_scheme)
     t_start = time.perf_counter()
