@@ -367,3 +367,84 @@ def test_braking_caps_and_away_from_the_limit():
         JointRateLimiter(A_MAX, J_MAX, QDOT_MAX, T, Q_LO, None)
     with pytest.raises(InvalidParameter):
         JointRateLimiter(A_MAX, J_MAX, QDOT_MAX, T, Q_HI, Q_LO)
+
+
+def _reference_step(lim, wanted, q):
+    """The limiter's step in plain NumPy (module docstring of hsc.control.limits), kept as the oracle of the
+    compiled kernel: the same operations, so the two must agree to the last bit."""
+    T, a_max, j_max = lim.period, lim.acceleration_max, lim.jerk_max
+    w = np.asarray(wanted, dtype=float)
+    if not np.all(np.isfinite(w)):
+        w = np.zeros(lim.dof)
+    braked = False
+    own = np.zeros(lim.dof, dtype=bool)
+    if q is not None and lim.q_min is not None:
+        up, down = lim.braking_caps(np.asarray(q, dtype=float))
+        capped = np.minimum(np.maximum(w, -down), up)
+        own = (capped != w) | (lim.velocity > up) | (lim.velocity < -down)
+        braked = bool(own.any())
+        w = capped
+    v, a_prev = lim.velocity, lim.acceleration
+    e = w - v
+    abs_e = np.abs(e)
+    moving = abs_e > 1e-15
+    s, s_joint = 1.0, np.ones(lim.dof)
+    if moving.any():
+        ae, jm = abs_e[moving], j_max[moving]
+        brake = np.sqrt((0.5 * jm * T) ** 2 + 2.0 * jm * ae) - 0.5 * jm * T
+        bound = np.minimum(1.0, np.minimum(a_max[moving], brake) * T / ae)
+        s_joint[moving] = bound
+        common = bound if not braked else bound[~own[moving]]
+        s = float(common.min()) if common.size else 1.0
+    target = np.where(own, s_joint, s) * e / T if braked else (s / T) * e
+    change = target - a_prev
+    abs_change = np.abs(change)
+    r = 1.0
+    big = abs_change > j_max * T
+    if big.any():
+        r_joint = np.ones(lim.dof)
+        r_joint[big] = j_max[big] * T / abs_change[big]
+        r = float(r_joint.min())
+        if braked:
+            rest = r_joint[~own]
+            change = np.where(own, r_joint, float(rest.min()) if rest.size else 1.0) * change
+        else:
+            change = r * change
+    a = np.clip(a_prev + change, -a_max, a_max)
+    qdot = v + T * a
+    speed = False
+    excess = float(np.max(np.abs(qdot) / lim.qdot_max))
+    if excess > 1.0 + 1e-12:
+        qdot = qdot / excess
+        a = (qdot - v) / T
+        speed = True
+    return qdot, a, (s < 1.0 - 1e-12, r < 1.0 - 1e-12, speed, braked)
+
+
+@pytest.mark.parametrize("with_range", [True, False])
+def test_compiled_step_equals_the_numpy_form_bit_for_bit(with_range):
+    rng = np.random.default_rng(7)
+    n = 6
+    kwargs = {"q_min": -np.full(n, 1.0), "q_max": np.full(n, 1.2)} if with_range else {}
+    lim = JointRateLimiter(np.full(n, 7.5), np.full(n, 375.0), np.full(n, 2.0), 0.01, **kwargs)
+    q = rng.uniform(-0.9, 1.1, n)
+    flags_seen = set()
+    for k in range(3000):
+        wanted = rng.normal(0.0, 1.5, n) if k % 50 < 40 else np.full(n, 3.0 * np.sign(rng.normal()))
+        if k % 97 == 0:
+            wanted[k % n] = np.nan
+        v_before, a_before = lim.velocity.copy(), lim.acceleration.copy()
+        ref = JointRateLimiter(np.full(n, 7.5), np.full(n, 375.0), np.full(n, 2.0), 0.01, **kwargs)
+        ref.velocity, ref.acceleration = v_before, a_before
+        want_qdot, want_a, want_flags = _reference_step(ref, wanted, q if with_range else None)
+        got = lim.step(wanted, q if with_range else None)
+        np.testing.assert_array_equal(got.qdot, want_qdot)
+        np.testing.assert_array_equal(lim.acceleration, want_a)
+        flags = (got.acceleration_limited, got.jerk_limited, got.speed_scaled, got.position_braked)
+        assert flags == want_flags
+        flags_seen.add(flags)
+        q = np.clip(q + 0.01 * got.qdot, -1.0, 1.2)
+    # the run went through the limiter's branches, not only the pass-through
+    assert any(f[0] for f in flags_seen) and any(f[1] for f in flags_seen)
+    if with_range:
+        assert any(f[3] for f in flags_seen)

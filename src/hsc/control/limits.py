@@ -54,6 +54,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hsc.control._limits_kernel import (
+    ACCELERATION_LIMITED,
+    JERK_LIMITED,
+    POSITION_BRAKED,
+    SPEED_SCALED,
+    rate_limit_step,
+)
 from hsc.errors import InvalidConfiguration, InvalidParameter
 
 LIMIT_MARGIN = 0.005  # [rad] the braking curve ends this far inside the joint range
@@ -108,6 +115,7 @@ class JointRateLimiter:
             self.q_min, self.q_max = lo, hi
         # braking curve constants (module docstring): c_i and a_max_i c_i
         self._brake_delay = self.acceleration_max / self.jerk_max + 2.0 * self.period
+        self._no_range = np.zeros(n)  # placeholder arrays for the kernel when there is no joint range
         self.reset()
 
     @property
@@ -145,65 +153,17 @@ class JointRateLimiter:
             raise InvalidConfiguration(f"wanted joint velocity must be {self.dof} numbers, got shape {w.shape}")
         if not np.all(np.isfinite(w)):
             w = np.zeros(self.dof)  # never propagate a NaN: brake toward rest
-        braked = False
-        own = np.zeros(self.dof, dtype=bool)  # joints braking before a position limit: their own factors, not the arm's
-        if q is not None and self.q_min is not None:
+        use_q = q is not None and self.q_min is not None
+        if use_q:
             qv = np.asarray(q, dtype=float)
             if qv.shape != (self.dof,) or not np.all(np.isfinite(qv)):
                 raise InvalidConfiguration(f"joint positions must be {self.dof} finite numbers, got {q!r}")
-            up, down = self.braking_caps(qv)
-            capped = np.minimum(np.maximum(w, -down), up)
-            # braking: the law's command is capped, or the joint still moves faster than its cap (the law
-            # slowing down at the arm's common rate would not stop it in time)
-            own = (capped != w) | (self.velocity > up) | (self.velocity < -down)
-            braked = bool(own.any())
-            w = capped
-        v, a_prev = self.velocity, self.acceleration
-
-        e = w - v
-        abs_e = np.abs(e)
-        moving = abs_e > 1e-15
-        s = 1.0
-        s_joint = np.ones(self.dof)
-        if moving.any():
-            ae = abs_e[moving]
-            jm = j_max[moving]
-            brake = np.sqrt((0.5 * jm * T) ** 2 + 2.0 * jm * ae) - 0.5 * jm * T
-            bound = np.minimum(1.0, np.minimum(a_max[moving], brake) * T / ae)
-            s_joint[moving] = bound
-            common = bound if not braked else bound[~own[moving]]
-            s = float(common.min()) if common.size else 1.0
-        if braked:
-            # a braking joint follows its cap at its own limits: the arm's common factor (set by another
-            # joint's large change) would make it brake too late
-            factors = np.where(own, s_joint, s)
-            target = factors * e / T
+            lo, hi = self.q_min, self.q_max
         else:
-            target = (s / T) * e
-        change = target - a_prev
-        abs_change = np.abs(change)
-        r = 1.0
-        big = abs_change > j_max * T
-        if big.any():
-            r_joint = np.ones(self.dof)
-            r_joint[big] = j_max[big] * T / abs_change[big]
-            if braked:
-                common_r = r_joint[~own]
-                r_common = float(common_r.min()) if common_r.size else 1.0
-                r = float(r_joint.min())
-                change = np.where(own, r_joint, r_common) * change
-            else:
-                r = float(r_joint.min())
-                change = r * change
-        a = a_prev + change
-        # a is a blend of two points of the acceleration box; rounding aside it lies inside it
-        a = np.clip(a, -a_max, a_max)
-        qdot = v + T * a
-        speed_scaled = False
-        excess = float(np.max(np.abs(qdot) / self.qdot_max))
-        if excess > 1.0 + 1e-12:
-            qdot = qdot / excess
-            a = (qdot - v) / T
-            speed_scaled = True
+            qv = lo = hi = self._no_range
+        qdot, a, flags = rate_limit_step(np.ascontiguousarray(w), np.ascontiguousarray(qv), use_q, self.velocity,
+                                         self.acceleration, a_max, j_max, self.qdot_max, lo, hi, self._brake_delay,
+                                         T, LIMIT_MARGIN)
         self.velocity, self.acceleration = qdot, a
-        return LimitResult(qdot.copy(), s < 1.0 - 1e-12, r < 1.0 - 1e-12, speed_scaled, braked)
+        return LimitResult(qdot.copy(), bool(flags & ACCELERATION_LIMITED), bool(flags & JERK_LIMITED),
+                           bool(flags & SPEED_SCALED), bool(flags & POSITION_BRAKED))
