@@ -223,7 +223,7 @@ def test_missing_bindings_name_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "forcedimension_core", None)
     with pytest.raises(DeviceUnavailable) as info:
         ForceDimensionDevice().open()
-    assert "pip install 'hsc[forcedimension]'" in str(info.value) and "\n" not in str(info.value)
+    assert "pip install 'haptic-shared-control[forcedimension]'" in str(info.value) and "\n" not in str(info.value)
 
 
 def test_missing_vendor_library_names_the_sdk(monkeypatch, tmp_path):

@@ -187,7 +187,7 @@ def test_missing_package_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "pyspacemouse", None)
     with pytest.raises(DeviceUnavailable) as info:
         SpaceMouseDevice().open()
-    assert "pip install 'hsc[spacemouse]'" in _one_line(info)
+    assert "pip install 'haptic-shared-control[spacemouse]'" in _one_line(info)
 
 
 def test_missing_hidapi_names_the_system_package(package, monkeypatch):

@@ -385,7 +385,7 @@ def test_core_runs_without_rclpy(tmp_path):
     out = subprocess.run([sys.executable, "-c", NO_RCLPY], capture_output=True, text=True, timeout=120,
                          cwd=tmp_path)
     assert "UNAVAILABLE ROS 2 is not available" in out.stdout, out.stderr
-    assert "pip install 'hsc[ros2]'" in out.stdout
+    assert "pip install 'haptic-shared-control[ros2]'" in out.stdout
     assert out.returncode == 2, out.stderr
     lines = [line for line in out.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("hsc: error: ROS 2 is not available"), out.stderr

@@ -374,7 +374,7 @@ def test_spacemouse_mapping_and_graceful_absence(paper, monkeypatch):
     s = _session(paper)
     monkeypatch.setitem(sys.modules, "pyspacemouse", None)  # as if not installed
     ok, message = SpaceMouseInput(s).open()
-    assert not ok and "hsc[spacemouse]" in message and s.holder is None
+    assert not ok and "haptic-shared-control[spacemouse]" in message and s.holder is None
 
 
 class _FakeSpaceMouse:

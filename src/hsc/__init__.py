@@ -22,6 +22,7 @@ from hsc.costs import (
 )
 from hsc.environment import Box, Environment, Plane
 from hsc.errors import HscError, InvalidConfiguration, InvalidParameter, LayoutError, ModelError
+from hsc.extras import DISTRIBUTION
 from hsc.layout import SceneLayout, load_layout
 from hsc.params import (
     CollisionParams,
@@ -37,7 +38,7 @@ from hsc.spheres import SphereModel, spheres_from_urdf
 from hsc.system import DualArmSystem, paper_system
 
 try:
-    __version__ = version("hsc")
+    __version__ = version(DISTRIBUTION)
 except PackageNotFoundError:  # running from a source tree
     __version__ = "0.0.0+unknown"
 

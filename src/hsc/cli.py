@@ -347,7 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="serve on ADDR instead of 127.0.0.1 (prints a warning: no authentication)")
     teleop.add_argument("--params", help="parameter TOML file to start from; the page saves next to it")
     teleop.add_argument("--ghost", action="store_true", help="start with the simulated operator driving")
-    teleop.add_argument("--spacemouse", action="store_true", help="drive with a SpaceMouse (extra hsc[spacemouse])")
+    teleop.add_argument("--spacemouse", action="store_true", help="drive with a SpaceMouse (extra [spacemouse])")
     teleop.add_argument("--subject", type=int, default=0, help="simulated participant of --ghost (default 0)")
     teleop.add_argument("--seed", type=int, default=0, help="population seed of --ghost (default 0)")
     teleop.add_argument("--control-hz", type=float, default=100.0, help="control rate [Hz] (default 100)")

@@ -140,7 +140,10 @@ class VideoRecorder:
     backend exists; without one, nothing is recorded and :meth:`save` returns None."""
 
     def __init__(self, fps: float = 25.0, width: int = 640, height: int = 480, camera: str | None = None) -> None:
+        from hsc.extras import require
         from hsc.sim.render import renderer_available
+
+        require("video", "a trial's MP4")
 
         self.fps, self.width, self.height, self.camera = fps, width, height, camera
         self.available, self.reason = renderer_available()

@@ -1,6 +1,6 @@
 """Force Dimension haptic devices (omega.x, sigma.x, lambda.x, delta.x, Novint Falcon) as a
 :class:`~hsc.devices.base.HapticDevice`, through the ``forcedimension-core`` Python bindings of the
-vendor's DHD library (extra ``hsc[forcedimension]``; the bindings load the vendor's ``libdrd``
+vendor's DHD library (extra ``haptic-shared-control[forcedimension]``; the bindings load the vendor's ``libdrd``
 shared library when they are imported, so the Force Dimension SDK must be installed as well).
 
 **Not tried on a device.** No Force Dimension device was available while this backend was
@@ -83,7 +83,7 @@ _PROFILE_OF_TYPE = {
     108: "lambda.7", 109: "lambda.7",  # LAMBDA7_RIGHT, LAMBDA7_LEFT
 }
 _ERROR_TIMEOUT = 7  # forcedimension_core.constants.ErrorNum.TIMEOUT (velocity estimator not ready)
-_INSTALL_BINDINGS = "pip install 'hsc[forcedimension]'"
+_INSTALL_BINDINGS = "pip install 'haptic-shared-control[forcedimension]'"
 _INSTALL_SDK = ("install the Force Dimension SDK (3.16 or later) and set FDSDK to its folder "
                 "so that the bindings find libdrd")
 

@@ -1,5 +1,5 @@
 """A 3Dconnexion SpaceMouse as a :class:`~hsc.devices.base.HapticDevice`: a spring-centred 6-DoF
-*rate* device without force output, through ``pyspacemouse`` (extra ``hsc[spacemouse]``), which
+*rate* device without force output, through ``pyspacemouse`` (extra ``haptic-shared-control[spacemouse]``), which
 talks to the device over raw HID through the system's hidapi library (Debian/Ubuntu package
 ``libhidapi-hidraw0``; macOS ``hidapi`` from Homebrew). Not tried on a device here: the tests use a
 stand-in of ``pyspacemouse`` (``tests/standin_pyspacemouse.py``), see docs/devices.md.
@@ -57,7 +57,7 @@ __all__ = ["R_M_HID", "SpaceMouseDevice", "axes_to_twist", "hid_axes_to_master",
 # HID axes (x right, y toward the operator, z down) -> M (x away from the operator, y left, z up).
 R_M_HID = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
-_INSTALL = "pip install 'hsc[spacemouse]'"
+_INSTALL = "pip install 'haptic-shared-control[spacemouse]'"
 
 
 def normalised_axes(x: float, y: float, z: float, roll: float, pitch: float, yaw: float) -> np.ndarray:

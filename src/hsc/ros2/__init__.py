@@ -5,7 +5,7 @@ device node driven by the simulated participant.
 Nothing here is imported by the core: ``import hsc`` works without ROS 2. The modules of this
 package import ``rclpy`` and the message packages only when a node is made
 (:func:`require_rclpy`), and say what to install when they are missing (``pip install
-'hsc[ros2]'``).
+'haptic-shared-control[ros2]'``).
 """
 
 from __future__ import annotations
@@ -14,10 +14,12 @@ import os
 from typing import Any
 
 from hsc.errors import DeviceUnavailable
+from hsc.extras import install_hint
 
 __all__ = ["INSTALL_HINT", "loopback_by_default", "require_rclpy"]
 
-INSTALL_HINT = "pip install 'hsc[ros2]' (the ROS 2 wheels ros-rclpy, ros-rmw-fastrtps-cpp and the message packages)"
+INSTALL_HINT = (f"{install_hint('ros2')} (the ROS 2 wheels ros-rclpy, ros-rmw-fastrtps-cpp and the message "
+                "packages)")
 
 
 def loopback_by_default(env: dict[str, str] | os._Environ[str] | None = None) -> None:

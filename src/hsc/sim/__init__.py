@@ -14,6 +14,11 @@
 
 from __future__ import annotations
 
+from hsc.extras import require
+
+require("sim", "hsc.sim (the MuJoCo plant)")
+
+
 from hsc.sim.config import ServoGains, SimRates
 from hsc.sim.mjcf import CAMERA_NAME, OVERVIEW_CAMERA
 from hsc.sim.plant import Plant, PlantState

@@ -8,6 +8,12 @@ kind of folder. See docs/study.md.
 
 from __future__ import annotations
 
+from hsc.extras import require
+
+require("sim", "hsc.study (the virtual study runs trials)")
+require("study", "hsc.study")
+
+
 from pathlib import Path
 
 from hsc.study.design import (

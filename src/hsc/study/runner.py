@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from hsc.errors import HscError, InvalidParameter
+from hsc.extras import MissingExtra, install_hint
 from hsc.params import SystemParams
 from hsc.study.design import StudyDesign, TrialSpec
 from hsc.study.store import StudyConfig, StudyStore, now_utc
@@ -279,7 +280,7 @@ def _run_ray(jobs: list[TrialJob], workers: int | None, address: str | None) -> 
     try:
         import ray
     except ImportError as exc:
-        raise InvalidParameter("executor 'ray' needs Ray: pip install 'ray>=2.9,<3'") from exc
+        raise MissingExtra(f"executor 'ray' needs Ray: {install_hint('ray')}") from exc
     started_here = False
     if not ray.is_initialized():
         if address:

@@ -17,6 +17,12 @@ The web app needs the ``viser`` package; everything else imports without it.
 
 from __future__ import annotations
 
+from hsc.extras import require
+
+require("sim", "hsc.teleop (the plant behind the page)")
+require("teleop", "hsc teleop")
+
+
 from hsc.teleop.arbiter import HandleArbiter
 from hsc.teleop.mapping import HandleMapping, HandlePose
 from hsc.teleop.session import Snapshot, TeleopConfig, TeleopSession

@@ -1,5 +1,5 @@
 """Optional SpaceMouse backend (3Dconnexion, through the ``pyspacemouse`` package: extra
-``hsc[spacemouse]``).
+``haptic-shared-control[spacemouse]``).
 
 A SpaceMouse is itself a spring-centred 6-DoF rate device: each axis reads in [-1, 1]. Its
 reading is used as the hand set-point of the virtual handle, as a fraction of the device's
@@ -59,7 +59,7 @@ class SpaceMouseInput:
             import pyspacemouse
         except Exception as exc:  # ImportError, or a missing HID library at import time
             return False, (f"pyspacemouse is not usable ({type(exc).__name__}: {exc}); "
-                           "install the extra: pip install 'hsc[spacemouse]'")
+                           "install the extra: pip install 'haptic-shared-control[spacemouse]'")
         try:
             device = pyspacemouse.open()
         except Exception as exc:  # no device, no permission, no HID backend
