@@ -229,6 +229,12 @@ def test_a_second_tab_is_read_only_and_closing_the_holding_tab_stops_the_arms(
     second.get_by_text("read-only").first.wait_for(timeout=5000)
     _wait(lambda: not _row_inputs(second, "hold by numbers").first.is_checked(), 5.0, "the refused checkbox")
     assert session.holder == client_holder(cid1)
+    # the ghost switch is no way around the single holder: ticking it in the second tab is refused
+    _row_inputs(second, "ghost (simulated operator drives)").first.click()
+    second.get_by_text("ghost refused").first.wait_for(timeout=5000)
+    _wait(lambda: not _row_inputs(second, "ghost (simulated operator drives)").first.is_checked(), 5.0,
+          "the refused ghost checkbox")
+    assert session.holder == client_holder(cid1) and not session.ghost
     _row_inputs(first, "hold by numbers").first.click()  # the first tab lets go
     _wait(lambda: session.holder is None, 3.0, "the first tab's release")
     # now the second tab takes the free handle, drives arm A up, and is closed while driving

@@ -24,7 +24,7 @@ from hsc.teleop.mapping import (
 )
 from hsc.teleop.session import GHOST, TeleopConfig, TeleopSession
 from hsc.teleop.spacemouse import SpaceMouseInput, reading_to_displacement
-from hsc.teleop.tuning import FORCE_CAP_KEY, TUNABLES, Tuning, resolve_params_path
+from hsc.teleop.tuning import FORCE_CAP_KEY, TUNABLES, Tuning
 from hsc.teleop.watchdog import Watchdog
 from hsc.vision import CameraIntrinsics
 
@@ -188,10 +188,6 @@ def test_parameter_file_round_trip_and_bad_files(tmp_path):
     with pytest.raises(InvalidParameter):
         other.load(tmp_path / "bad.toml")
     assert other.params.control.k_A1 == 1.25  # unchanged
-    assert resolve_params_path("x.toml", tmp_path) == (tmp_path / "x.toml").resolve()
-    for bad in ("../x.toml", "/etc/x.toml", "x.txt", " "):
-        with pytest.raises(InvalidParameter):
-            resolve_params_path(bad, tmp_path)
 
 
 def test_saved_file_runs_with_hsc_trial(tmp_path, capsys):

@@ -149,7 +149,14 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
-LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"a port is 1 to 65535, got {port}")
+    return port
 
 
 def _cmd_teleop(args: argparse.Namespace) -> int:
@@ -159,6 +166,7 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
     from hsc.conditions import Condition
     from hsc.params import require_positive
     from hsc.sim.config import SimRates
+    from hsc.teleop.access import LOOPBACK_HOSTS
     from hsc.teleop.session import TeleopConfig, TeleopSession
 
     Condition.parse(args.condition)  # a bad name fails before anything is built
@@ -172,18 +180,22 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
         return 2
     host = args.host or "127.0.0.1"
     if host not in LOOPBACK_HOSTS:
-        print(f"hsc teleop: WARNING: serving on {host}, not only this machine: whoever reaches "
-              f"{host}:{args.port} can drive the simulated arms and write parameter files; there is no "
-              "authentication", file=sys.stderr)
+        if args.no_token:
+            print(f"hsc teleop: error: --no-token only on loopback; {host} is reachable from other machines",
+                  file=sys.stderr)
+            return 2
+        print(f"hsc teleop: WARNING: serving on {host}, not only this machine: whoever learns the URL with "
+              "its token (sent unencrypted, plain HTTP) can drive the simulated arms and save parameter files",
+              file=sys.stderr)
     params_path = Path(args.params) if args.params else None
     params = SystemParams.load(params_path) if params_path is not None else None
-    params_dir = params_path.parent if params_path is not None else Path.cwd()
+    params_dir = Path(args.params_dir) if args.params_dir else Path.cwd() / "params"
     config = TeleopConfig(condition=args.condition, params=params, rates=SimRates(control_hz=args.control_hz),
                           watchdog_timeout=args.watchdog_timeout, stop_b_on_loss=args.stop_b_on_loss,
                           subject=args.subject, seed=args.seed)
     session = TeleopSession(config)
-    app = TeleopApp(session, host=host, port=args.port, params_dir=params_dir,
-                    params_file=params_path.name if params_path is not None else "teleop_params.toml",
+    app = TeleopApp(session, host=host, port=args.port, params_dir=params_dir, token=not args.no_token,
+                    params_file=time.strftime("teleop-%Y%m%d-%H%M%S.toml"),
                     camera_image=False if args.no_camera else None, spacemouse=args.spacemouse)
     if args.ghost:
         session.set_ghost(True)
@@ -342,17 +354,23 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.set_defaults(func=_cmd_analyze)
     teleop = sub.add_parser("teleop", help="drive arm A yourself in a browser (local web app, docs/teleop.md)")
     teleop.add_argument("--condition", default="SHR", help="SHR, SH, SR, S, THR, TH, TR or T (default SHR)")
-    teleop.add_argument("--port", type=int, default=8080, help="HTTP port (default 8080; the next free one if taken)")
+    teleop.add_argument("--port", type=_port, default=8080,
+                        help="HTTP port 1-65535 (default 8080; the next free one if taken)")
     teleop.add_argument("--host", default=None, metavar="ADDR",
-                        help="serve on ADDR instead of 127.0.0.1 (prints a warning: no authentication)")
-    teleop.add_argument("--params", help="parameter TOML file to start from; the page saves next to it")
+                        help="serve on ADDR instead of 127.0.0.1 (prints a warning; the token is required)")
+    teleop.add_argument("--no-token", action="store_true",
+                        help="serve without the access token (loopback only; Origin and Host are still checked)")
+    teleop.add_argument("--params", help="parameter TOML file to start from (only read)")
+    teleop.add_argument("--params-dir", metavar="DIR",
+                        help="folder the page saves parameter files into, new files only (default ./params)")
     teleop.add_argument("--ghost", action="store_true", help="start with the simulated operator driving")
     teleop.add_argument("--spacemouse", action="store_true", help="drive with a SpaceMouse (extra [spacemouse])")
     teleop.add_argument("--subject", type=int, default=0, help="simulated participant of --ghost (default 0)")
     teleop.add_argument("--seed", type=int, default=0, help="population seed of --ghost (default 0)")
     teleop.add_argument("--control-hz", type=float, default=100.0, help="control rate [Hz] (default 100)")
     teleop.add_argument("--watchdog-timeout", type=float, default=None,
-                        help="longest silence of the browser holding the handle [s] (default one control period)")
+                        help="longest silence of the browser holding the handle [s] (default 0.25, at most 2, never "
+                        "below one control period)")  # hsc.teleop.session: DEFAULT_ and MAX_WATCHDOG_TIMEOUT
     teleop.add_argument("--stop-b-on-loss", action="store_true",
                         help="also stop arm B while nobody drives (default: B stays autonomous)")
     teleop.add_argument("--no-camera", action="store_true", help="no rendered camera image (drawn picture only)")

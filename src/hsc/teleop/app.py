@@ -28,13 +28,15 @@ import viser
 from hsc.conditions import ALL_CONDITIONS
 from hsc.errors import HscError
 from hsc.master import so3_exp
+from hsc.teleop.access import AccessGuard, new_token, start_guarded_server
 from hsc.teleop.feature_view import feature_image
 from hsc.teleop.geometry import geom_poses, proximity_colours, scene_geoms
 from hsc.teleop.loop import ControlLoop
 from hsc.teleop.mapping import HandlePose, displacement_from_pose, matrix_to_quaternion
+from hsc.teleop.param_files import ParamFolder
 from hsc.teleop.session import GHOST, Snapshot, TeleopSession
 from hsc.teleop.spacemouse import SPACEMOUSE, SpaceMouseInput
-from hsc.teleop.tuning import TUNABLES, resolve_params_path
+from hsc.teleop.tuning import TUNABLES
 from hsc.vision import CameraIntrinsics
 
 __all__ = ["CAMERA_LOOK_AT", "CAMERA_POSITION", "STATION_POSITION", "TeleopApp", "client_holder"]
@@ -74,7 +76,10 @@ class TeleopApp:
     Args:
         session: the simulation and its input/safety logic.
         host, port: where to serve (``hsc teleop`` refuses other hosts than loopback unless asked).
-        params_dir: folder the page may save parameter files into and load them from.
+        token: the access token (hsc.teleop.access): a fresh one by default; None serves without
+            one (loopback only). Origin and Host are checked in every case.
+        params_dir: folder the page saves parameter files into (only new files or files this
+            session wrote, hsc.teleop.param_files) and loads them from.
         params_file: default file name shown in the page.
         push_hz: scene updates per second; slow_hz: status, plots and picture.
         camera_image: draw B's rendered camera image (None: when offscreen OpenGL works).
@@ -82,11 +87,14 @@ class TeleopApp:
     """
 
     def __init__(self, session: TeleopSession, host: str = "127.0.0.1", port: int = 8080, *,
-                 params_dir: str | Path = ".", params_file: str = "teleop_params.toml", push_hz: float = 30.0,
-                 slow_hz: float = 5.0, camera_image: bool | None = None, spacemouse: bool = False) -> None:
+                 token: str | None | bool = True, params_dir: str | Path = "params",
+                 params_file: str = "teleop_params.toml", push_hz: float = 30.0, slow_hz: float = 5.0,
+                 camera_image: bool | None = None, spacemouse: bool = False) -> None:
         self.session = session
         self.host, self.port = host, int(port)
+        self.guard = AccessGuard(host, new_token() if token is True else (token or None))
         self.params_dir = Path(params_dir)
+        self.params_folder = ParamFolder(self.params_dir)
         self.params_file = params_file
         self.push_period = 1.0 / float(push_hz)
         self.slow_period = 1.0 / float(slow_hz)
@@ -110,7 +118,7 @@ class TeleopApp:
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> TeleopApp:
-        server = viser.ViserServer(host=self.host, port=self.port, label="hsc teleop", verbose=False)
+        server = start_guarded_server(self.guard, port=self.port, label="hsc teleop", verbose=False)
         self.server = server
         self.port = server.get_port()
         server.scene.set_up_direction("+z")
@@ -133,8 +141,12 @@ class TeleopApp:
 
     @property
     def url(self) -> str:
-        host = self.host if self.host not in ("0.0.0.0", "::") else "127.0.0.1"
-        return f"http://{host}:{self.port}"
+        """The page's address, with the access token: the only URL the server answers."""
+        return self.guard.url()
+
+    @property
+    def token(self) -> str | None:
+        return self.guard.token
 
     def stop(self) -> None:
         self._stop.set()
@@ -240,7 +252,7 @@ class TeleopApp:
             self._show_spheres = gui.add_checkbox("sphere models by proximity", False)
             self._show_spheres.on_update(self._on_spheres)
             self._ghost = gui.add_checkbox("ghost (simulated operator drives)", session.ghost)
-            self._ghost.on_update(lambda e: session.set_ghost(self._ghost.value))
+            self._ghost.on_update(self._on_ghost)
             self._use_spacemouse = gui.add_checkbox("SpaceMouse", False)
             self._use_spacemouse.on_update(lambda e: self._set_spacemouse(self._use_spacemouse.value))
         with gui.add_folder("Plots", order=20):
@@ -268,7 +280,7 @@ class TeleopApp:
                     slider.on_update(self._tuning_callback(tunable.key, slider))
                     self._sliders[tunable.key] = slider
             self._file = gui.add_text("parameter file", self.params_file,
-                                      hint=f"a .toml name inside {self.params_dir.resolve()}")
+                                      hint=f"a new NAME.toml, written into {self.params_folder.root}")
             save = gui.add_button("save parameters")
             save.on_click(self._on_save)
             load = gui.add_button("load parameters")
@@ -295,6 +307,17 @@ class TeleopApp:
         except HscError as exc:
             self._message.content = f"**refused:** {exc}"
             self._assign(self._condition, self.session.condition.name)
+
+    def _on_ghost(self, event: Any) -> None:
+        """Only a tab with the handle free or its own may start the ghost (session.set_ghost)."""
+        if not self._from_page(event):
+            return
+        client = getattr(event, "client", None)
+        who = client_holder(int(client.client_id)) if client is not None else "a tab"
+        if not self.session.set_ghost(bool(self._ghost.value), who):
+            self._message.content = f"**ghost refused:** the handle is held by {self.session.holder}"
+            self._assign(self._ghost, self.session.ghost)
+        self._refresh_tab_views()
 
     def _on_spheres(self, event: Any) -> None:
         on = bool(self._show_spheres.value)
@@ -329,19 +352,16 @@ class TeleopApp:
         for key, slider in self._sliders.items():
             self._assign(slider, float(values[key]))
 
-    def _params_path(self) -> Path:
-        return resolve_params_path(self._file.value, self.params_dir)
-
     def _on_save(self, event: Any) -> None:
         try:
-            path = self.session.save_params(self._params_path())
+            path = self.session.save_params_into(self.params_folder, self._file.value)
             self._tuning_status.content = f"saved `{path.name}` (use it with `hsc trial --params {path.name}`)"
         except (HscError, OSError) as exc:
             self._tuning_status.content = f"**not saved:** {exc}"
 
     def _on_load(self, event: Any) -> None:
         try:
-            path = self._params_path()
+            path = self.params_folder.readable(self._file.value)
             self.session.load_params(path)
             self._sync_sliders()
             self._tuning_status.content = f"loaded `{path.name}`"

@@ -53,14 +53,18 @@ from hsc.system import DualArmSystem, paper_system
 from hsc.teleop.arbiter import HandleArbiter
 from hsc.teleop.geometry import sphere_clearances
 from hsc.teleop.mapping import HandleMapping, HandlePose
+from hsc.teleop.param_files import ParamFolder
 from hsc.teleop.tuning import Tuning, TuningResult
 from hsc.teleop.virtual_handle import VirtualHandle
 from hsc.teleop.watchdog import Watchdog
 
-__all__ = ["DEFAULT_WATCHDOG_TIMEOUT", "GHOST", "Snapshot", "TeleopConfig", "TeleopSession"]
+__all__ = ["DEFAULT_WATCHDOG_TIMEOUT", "GHOST", "MAX_WATCHDOG_TIMEOUT", "Snapshot", "TeleopConfig", "TeleopSession"]
 
 GHOST = "ghost"  # holder name of the simulated operator
 DEFAULT_WATCHDOG_TIMEOUT = 0.25  # [s] longest accepted silence of the browser holding the handle
+# [s] the longest one may ask for: arm A at its joint-rate limits for 2 s is already ~0.5 m of unattended
+# motion, and a larger value would in effect switch the stall stop off
+MAX_WATCHDOG_TIMEOUT = 2.0
 
 
 @dataclass(frozen=True)
@@ -73,8 +77,9 @@ class TeleopConfig:
         rates: loop rates (default 100 Hz control, 1 kHz master, 1 kHz physics).
         mapping: the virtual handle (:class:`~hsc.teleop.mapping.HandleMapping`).
         watchdog_timeout: longest silence of the holder [s] (default :data:`DEFAULT_WATCHDOG_TIMEOUT`,
-            at least one control period). A browser answers at its frame rate, so the heartbeat
-            round trip is 17 ms at best (60 Hz) and 0.1-0.3 s with software WebGL (docs/teleop.md).
+            at least one control period, at most :data:`MAX_WATCHDOG_TIMEOUT`). A browser answers at
+            its frame rate, so the heartbeat round trip is 17 ms at best (60 Hz) and 0.1-0.3 s with
+            software WebGL (docs/teleop.md).
         stop_b_on_loss: also stop arm B while nobody drives (default: B stays autonomous).
         subject, seed: the simulated participant of the "ghost" option.
         history_seconds: length of the H / d_min plots [s].
@@ -94,8 +99,9 @@ class TeleopConfig:
         Condition.parse(self.condition)
         if self.watchdog_timeout is not None and not (
                 isinstance(self.watchdog_timeout, int | float) and math.isfinite(self.watchdog_timeout)
-                and self.watchdog_timeout > 0):
-            raise InvalidParameter(f"watchdog_timeout must be a number > 0 [s], got {self.watchdog_timeout!r}")
+                and 0 < self.watchdog_timeout <= MAX_WATCHDOG_TIMEOUT):
+            raise InvalidParameter(f"watchdog_timeout must be a number in (0, {MAX_WATCHDOG_TIMEOUT:g}] [s], got "
+                                   f"{self.watchdog_timeout!r}")
         if not (isinstance(self.history_seconds, int | float) and 0 < self.history_seconds <= 600):
             raise InvalidParameter(f"history_seconds must be in (0, 600] [s], got {self.history_seconds!r}")
 
@@ -317,12 +323,21 @@ class TeleopSession:
         with self._lock:
             self._show_spheres = bool(on)
 
-    def set_ghost(self, on: bool) -> None:
-        """Let the simulated operator drive (it takes the handle from whoever held it) or stop it."""
+    def set_ghost(self, on: bool, who: str | None = None) -> bool:
+        """Let the simulated operator drive, or stop it; returns whether the change was made.
+
+        ``who`` is the tab asking (None: the program itself, e.g. ``hsc teleop --ghost``). A tab may
+        switch the ghost on only while the handle is free or its own: otherwise ticking the ghost,
+        unticking it and grabbing would take the handle from the tab holding it.
+        """
         with self._lock:
             on = bool(on)
             if on == self._ghost:
-                return
+                return True
+            holder = self.arbiter.holder
+            if on and who is not None and holder is not None and holder != who:
+                self._message = f"{who}: ghost refused, the handle is held by {holder}"
+                return False
             if on:
                 old = self.arbiter.force_release()
                 self.arbiter.grab(GHOST)
@@ -333,6 +348,7 @@ class TeleopSession:
                 self._message = "ghost operator stopped"
             self._ghost = on
             self._pending_rebuild = True
+            return True
 
     def set_condition(self, name: str) -> Condition:
         """Switch the study condition (InvalidParameter lists the valid names)."""
@@ -359,8 +375,16 @@ class TeleopSession:
             return result
 
     def save_params(self, path: str | Path) -> Path:
+        """Write the parameters in force to ``path`` (library use: anywhere it is told)."""
         with self._lock:
             out = self.tuning.save(path)
+            self._message = f"saved {out.name}"
+            return out
+
+    def save_params_into(self, folder: ParamFolder, name: str) -> Path:
+        """Write the parameters in force as ``name`` of ``folder`` (new files or the session's own only)."""
+        with self._lock:
+            out = folder.write(name, self.tuning.checked_toml())
             self._message = f"saved {out.name}"
             return out
 

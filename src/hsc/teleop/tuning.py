@@ -21,7 +21,7 @@ from hsc.errors import HscError, InvalidParameter
 from hsc.master import DeviceProfile
 from hsc.params import SystemParams
 
-__all__ = ["FORCE_CAP_KEY", "TUNABLES", "Tunable", "Tuning", "TuningResult", "resolve_params_path"]
+__all__ = ["FORCE_CAP_KEY", "TUNABLES", "Tunable", "Tuning", "TuningResult"]
 
 FORCE_CAP_KEY = "device_force_cap"
 
@@ -139,11 +139,20 @@ class Tuning:
         header = "# hsc parameter file written by `hsc teleop`; read by hsc trial/study --params.\n\n"
         return header + self.params.to_toml()
 
-    def save(self, path: str | Path) -> Path:
-        """Write :meth:`to_toml` to ``path`` atomically (temporary file + rename); returns the path."""
-        path = Path(path)
+    def checked_toml(self) -> str:
+        """:meth:`to_toml`, checked to load back (a file that would not load is never written)."""
         text = self.to_toml()
-        SystemParams.from_dict(_parse(text))  # never write a file that would not load
+        SystemParams.from_dict(_parse(text))
+        return text
+
+    def save(self, path: str | Path) -> Path:
+        """Write :meth:`to_toml` to ``path`` atomically (temporary file + rename); returns the path.
+
+        A library call: it writes where it is told. The teleop page writes through
+        :class:`hsc.teleop.param_files.ParamFolder`, which never replaces a file it did not write.
+        """
+        path = Path(path)
+        text = self.checked_toml()
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
         try:
             with os.fdopen(fd, "w") as f:
@@ -167,24 +176,3 @@ def _parse(text: str) -> dict[str, object]:
     import tomllib
 
     return tomllib.loads(text)
-
-
-def resolve_params_path(name: str, base: str | Path) -> Path:
-    """``name`` (as typed in the page) as a ``.toml`` path inside the folder ``base``.
-
-    Raises:
-        InvalidParameter: empty, not ending in .toml, or leading outside ``base`` (absolute
-            paths and ``..`` are refused: the page must not write anywhere else).
-    """
-    if not isinstance(name, str) or not name.strip():
-        raise InvalidParameter("parameter file name is empty")
-    name = name.strip()
-    if not name.endswith(".toml"):
-        raise InvalidParameter(f"parameter file must end in .toml, got {name!r}")
-    root = Path(base).resolve()
-    if Path(name).is_absolute():
-        raise InvalidParameter(f"parameter file {name!r}: give a name relative to {root}")
-    path = (root / name).resolve()
-    if not path.is_relative_to(root):
-        raise InvalidParameter(f"parameter file {name!r} is outside the folder {root}")
-    return path
