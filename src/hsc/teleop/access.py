@@ -207,7 +207,8 @@ def _install_hook() -> None:
         return real_serve(*args, **kwargs)
 
     server_ns = _Namespace(websockets.asyncio.server, serve=_guarded_serve)
-    setattr(_infra, "websockets", _Namespace(websockets, asyncio=_Namespace(websockets.asyncio, server=server_ns)))
+    _infra.websockets = _Namespace(  # type: ignore[assignment]
+        websockets, asyncio=_Namespace(websockets.asyncio, server=server_ns))
 
 
 def start_guarded_server(guard: AccessGuard, **viser_kwargs: Any) -> Any:
