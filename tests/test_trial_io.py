@@ -59,3 +59,31 @@ def test_video_recorder_reports_backend(tmp_path):
     assert len(recorder.frames) in (3, 4)  # 0.3 s at 10 fps
     path = recorder.save(tmp_path / "v.mp4")
     assert path is not None and path.stat().st_size > 1000
+
+
+def test_every_column_of_a_real_trial_has_a_unit_and_the_file_names_the_trial(tmp_path):
+    import pyarrow.parquet as pq
+
+    from hsc.series_schema import column_info
+    from hsc.trial import run_trial
+    from hsc.trial_io import read_metadata
+
+    result = run_trial("SHR", subject=1, seed=3, timeout=0.3)
+    unknown = [k for k in result.series if column_info(k) is None]
+    assert not unknown, f"series keys without a meaning in hsc.series_schema: {unknown}"
+    path = write_series(result.series, tmp_path, result.file_metadata())
+    schema = pq.read_schema(path)
+    meta = read_metadata(path)
+    assert (meta["condition"], meta["subject"], meta["seed"]) == ("SHR", 1, 3)
+    assert meta["param_hash"] == result.metrics["param_hash"] and meta["version"] == result.metrics["version"]
+    assert meta["joint_names_a"] == list(result.joint_names[0]) and len(meta["joint_names_a"]) == 6
+    assert meta["control_period"] == 0.01
+    field = schema.field("q_a_2")
+    assert field.metadata[b"unit"] == b"rad" and field.metadata[b"component"] == meta["joint_names_a"][2].encode()
+    assert schema.field("f_m_4").metadata[b"component"] == b"ty"
+    assert schema.field("f_m_4").metadata[b"frame"] == b"M"
+    assert schema.field("t").metadata[b"unit"] == b"s"
+    assert schema.field("H_collision_ab").metadata[b"unit"] == b"J"
+    # the annotations change nothing in the values
+    back = read_series(path)
+    np.testing.assert_array_equal(back["q_a"], result.series["q_a"])

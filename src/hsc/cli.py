@@ -76,7 +76,7 @@ def _cmd_trial(args: argparse.Namespace) -> int:
             recorder = None
     result = run_trial(args.condition, subject=args.subject, seed=args.seed, params=params,
                        timeout=args.timeout, frame_callback=recorder)
-    write_series(result.series, out)
+    write_series(result.series, out, result.file_metadata())
     m = result.metrics
     plot_trial(result.series, out / PLOT_FILE, title=f"{m['condition']}  subject {m['subject']}  seed {m['seed']}")
     written = [METRICS_FILE, SERIES_FILE, PLOT_FILE]

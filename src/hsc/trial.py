@@ -119,6 +119,14 @@ class TrialResult:
     phase_times: dict[str, float] = field(default_factory=dict)  # [s] when the operator first entered each phase
     phase_log: tuple[tuple[float, str], ...] = ()  # [s] every phase change (retries start over at APPROACH)
     first_motion: float | None = None  # [s] start of the task clock (FIRST_MOTION_THRESHOLD)
+    joint_names: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())  # arms A and B, in q order
+    control_period: float | None = None  # [s]
+
+    def file_metadata(self) -> dict[str, Any]:
+        """The trial's identity for its files' headers (hsc.series_schema.trial_metadata)."""
+        from hsc.series_schema import trial_metadata
+
+        return trial_metadata(self.metrics, *self.joint_names, control_period=self.control_period)
 
 
 def param_hash(params: SystemParams, system: DualArmSystem, rates: SimRates) -> str:
@@ -301,4 +309,5 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
         "duration": float(state.t),
         "wall_time": time.perf_counter() - wall_start,
     }
-    return TrialResult(metrics, series, profile, dict(operator.phase_times), tuple(operator.phase_log), first_motion)
+    return TrialResult(metrics, series, profile, dict(operator.phase_times), tuple(operator.phase_log), first_motion,
+                       (system.arm_a.joint_names, system.arm_b.joint_names), rates.control_dt)

@@ -49,35 +49,63 @@ def write_metrics(metrics: Mapping[str, Any], directory: Path) -> Path:
     return path
 
 
-def series_table(series: Mapping[str, np.ndarray]):  # -> pyarrow.Table
+def series_table(series: Mapping[str, np.ndarray], metadata: Mapping[str, Any] | None = None):  # -> pyarrow.Table
     """Columns of a trial's series as a flat table: an (N, k) array becomes k columns
-    ``name_0 .. name_{k-1}``; strings and booleans stay as they are."""
+    ``name_0 .. name_{k-1}``; strings and booleans stay as they are.
+
+    Every field carries its ``unit``, ``description``, ``frame`` and (vectors) ``component``
+    (joint names from ``metadata``) as field metadata (hsc.series_schema); ``metadata``
+    (hsc.series_schema.trial_metadata) goes into the schema metadata under ``hsc``.
+    """
     import pyarrow as pa
 
-    columns: dict[str, Any] = {}
+    from hsc.series_schema import column_info, component_names, encode_metadata
+
+    meta = dict(metadata or {})
+    fields, arrays = [], []
     lengths = {len(v) for v in series.values()}
     if len(lengths) > 1:
         raise HscError(f"time-series columns have different lengths: {sorted(lengths)}")
+
+    def add(name: str, array: Any, info: Any, component: str | None) -> None:
+        field_meta = {} if info is None else {"unit": info.unit, "description": info.description,
+                                              "frame": info.frame}
+        if component is not None:
+            field_meta["component"] = component
+        arrays.append(array)
+        fields.append(pa.field(name, array.type, metadata={k: v for k, v in field_meta.items() if v} or None))
+
     for name, values in series.items():
         array = np.asarray(values)
+        info = column_info(name)
         if array.ndim == 2:
+            names = component_names(info, array.shape[1], meta) if info else [str(k) for k in range(array.shape[1])]
             for k in range(array.shape[1]):
-                columns[f"{name}_{k}"] = pa.array(array[:, k])
+                add(f"{name}_{k}", pa.array(array[:, k]), info, names[k])
         elif array.dtype.kind in "US":
-            columns[name] = pa.array(array.astype(str).tolist(), type=pa.string())
+            add(name, pa.array(array.astype(str).tolist(), type=pa.string()), info, None)
         else:
-            columns[name] = pa.array(array)
-    return pa.table(columns)
+            add(name, pa.array(array), info, None)
+    schema = pa.schema(fields, metadata={"hsc": encode_metadata(meta)} if meta else None)
+    return pa.Table.from_arrays(arrays, schema=schema)
 
 
-def write_series(series: Mapping[str, np.ndarray], directory: Path) -> Path:
+def write_series(series: Mapping[str, np.ndarray], directory: Path, metadata: Mapping[str, Any] | None = None) -> Path:
     import pyarrow.parquet as pq
 
     path = Path(directory) / SERIES_FILE
     tmp = path.with_name(path.name + ".part")
-    pq.write_table(series_table(series), tmp, compression="zstd")
+    pq.write_table(series_table(series, metadata), tmp, compression="zstd")
     os.replace(tmp, path)
     return path
+
+
+def read_metadata(path: Path) -> dict[str, Any]:
+    """The trial metadata (hsc.series_schema.trial_metadata) of a Parquet series, {} when it has none."""
+    import pyarrow.parquet as pq
+
+    raw = (pq.read_schema(path).metadata or {}).get(b"hsc")
+    return json.loads(raw) if raw else {}
 
 
 def read_series(path: Path) -> dict[str, np.ndarray]:

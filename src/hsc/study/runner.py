@@ -133,14 +133,14 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def series_to_parquet(series: dict[str, np.ndarray]) -> bytes:
+def series_to_parquet(series: dict[str, np.ndarray], metadata: dict[str, Any] | None = None) -> bytes:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     from hsc.trial_io import series_table
 
     sink = pa.BufferOutputStream()
-    pq.write_table(series_table(series), sink, compression="zstd")
+    pq.write_table(series_table(series, metadata), sink, compression="zstd")
     return bytes(sink.getvalue().to_pybytes())
 
 
@@ -170,7 +170,8 @@ def execute_trial(job: TrialJob) -> TrialOutcome:
                     rates=rates, timeout=job.timeout)
         metrics = {str(k): _plain(v) for k, v in dict(result.metrics).items()}
         series = dict(getattr(result, "series", None) or {})
-        data = series_to_parquet(series) if series else None
+        meta = getattr(result, "file_metadata", None)
+        data = series_to_parquet(series, meta() if callable(meta) else None) if series else None
         return TrialOutcome(job.trial_id, job.spec, metrics, data, started, now_utc(), time.perf_counter() - t0)
     except Exception:
         return TrialOutcome(job.trial_id, job.spec, None, None, started, now_utc(), time.perf_counter() - t0,
