@@ -91,7 +91,7 @@ def _surplus(metrics: dict[str, Any]) -> float | None:
         value = metrics.get(key)
         if isinstance(value, int | float) and not isinstance(value, bool):
             return float(value)
-    verdict = str(metrics.get("passivity", ""))
+    verdict = str(metrics.get("passivity", ""))  # reports written before the numeric keys
     numbers = [float(x) for x in re.findall(r"([-+0-9.eE]+) J", verdict)]
     return max(numbers) if numbers else None
 
@@ -190,7 +190,7 @@ def _trial(job: tuple[str, int, int, float, dict[str, Any]]) -> dict[str, Any]:
                            "success": bool(metrics["success"]), "reason": metrics["reason"],
                            "completion_time": metrics["completion_time"], "collisions": int(metrics["collisions"]),
                            "path_length": float(metrics["path_length"]), "duration": float(metrics["duration"]),
-                           "passivity": str(metrics["passivity"]),
+                           "passive_port": metrics.get("passive_port"), "passive_with_h": metrics.get("passive_with_h"),
                            # eq 20 at the master port (device + the cue's tank): the target
                            "surplus": (float(metrics["port_surplus"]) if metrics.get("port_surplus") is not None
                                        else _surplus(metrics)),

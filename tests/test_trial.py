@@ -38,7 +38,7 @@ def _summary(result: TrialResult) -> str:
     m = result.metrics
     return (f"{m['condition']:>4}: success={m['success']} time={m['completion_time']} collisions={m['collisions']} "
             f"path={m['path_length']:.3f} m d_min={m['min_distance']:.4f} m peak_f={m['peak_force']:.2f} N "
-            f"mean_f={m['mean_force']:.2f} N v_B={m['mean_speed_b']:.4f} m/s passivity={m['passivity']!r} "
+            f"mean_f={m['mean_force']:.2f} N v_B={m['mean_speed_b']:.4f} m/s port passive={m['passive_port']} with H={m['passive_with_h']} "
             f"RTF={m['duration'] / m['wall_time']:.2f}")
 
 
@@ -64,7 +64,11 @@ def test_every_condition_can_be_completed(trials: dict[str, TrialResult], name: 
     assert m["condition"] == name and m["subject"] == 0 and m["seed"] == 0 and m["version"] == hsc.__version__
     assert len(m["param_hash"]) == 16 and int(m["param_hash"], 16) >= 0
     assert 0.3 < m["path_length"] < 10.0  # home -> pregrasp -> grasp -> lift is >= 0.5 m of straight lines
-    assert m["passivity"] == "passive" or m["passivity"].startswith("energy surplus")
+    assert m["passive_port"] is True and m["port_surplus"] <= 0.05  # eq 20 at the master port, with the tank
+    assert isinstance(m["passive_with_h"], bool)
+    assert (m["passivity_violation_time"] is None) == m["passive_with_h"]
+    if not m["passive_with_h"]:
+        assert 0.0 <= m["passivity_violation_time"] <= m["duration"] and m["passivity_surplus"] > 0.0
     assert result.phase_times["LIFT"] > result.phase_times["CLOSE"] > result.phase_times["DESCEND"] > 0.0
     condition = hsc.Condition.parse(name)
     if not condition.haptics:

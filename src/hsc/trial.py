@@ -85,7 +85,8 @@ _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
 
 METRIC_KEYS = ("success", "reason", "completion_time", "collisions", "path_length", "min_distance", "peak_force",
-               "mean_force", "mean_speed_b", "passivity", "passivity_surplus", "port_surplus", "tank_energy",
+               "mean_force", "mean_speed_b", "passive_port", "passive_with_h", "passivity_violation_time",
+               "passivity_surplus", "port_surplus", "tank_energy",
                "tank_dissipated", "tank_drawn", "tank_withheld", "tank_spilled", "tank_scaled_samples", "condition",
                "subject", "seed", "version", "param_hash", "duration", "wall_time")
 
@@ -99,7 +100,9 @@ class TrialResult:
     unless success), collisions (distinct MuJoCo A-B contact events), path_length [m] of A's TCP,
     min_distance [m] smallest A-B sphere distance (``margins["collision_ab"]``), peak_force and
     mean_force [N] of the translational |f_m| sent to the device, mean_speed_b [m/s] B's camera,
-    passivity ("passive" or the monitor's verdict), passivity_surplus [J] (largest surplus of eq 20
+    passive_port (bool: eq 20 held at the master port, the device plus the cue's tank, within the
+    monitor's tolerance), passive_with_h (bool: the same with the storage of eq 18, H included),
+    passivity_violation_time [s] (first violation of the latter, None without one), passivity_surplus [J] (largest surplus of eq 20
     with the storage of eq 18, H included), port_surplus [J] (eq 20 at the master port: device
     energy plus the cue's tank, hsc.tank), the tank's totals tank_energy, tank_dissipated,
     tank_drawn, tank_withheld, tank_spilled [J] and tank_scaled_samples, condition, subject, seed, version (hsc),
@@ -295,7 +298,10 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
         "peak_force": float(force.max()) if force.size else 0.0,
         "mean_force": float(force.mean()) if force.size else 0.0,
         "mean_speed_b": float(series["speed_b"].mean()) if series["speed_b"].size else 0.0,
-        "passivity": monitor.verdict,
+        # eq 20 as booleans, times and numbers [J] (docs/passivity.md, "Two energy balances")
+        "passive_port": not port.violated,
+        "passive_with_h": not monitor.violated,
+        "passivity_violation_time": monitor.summary()["violation_time"] if monitor.violated else None,
         # eq 20 as numbers [J]: largest surplus of the storage of eq 18 (H included: contacts, B and the
         # primary tasks change it outside the master port) and at the master port with the cue's tank
         "passivity_surplus": monitor.summary()["max_surplus"],

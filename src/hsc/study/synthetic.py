@@ -96,7 +96,7 @@ def synthetic_trial(condition: str | Condition, subject: int = 0, seed: int = 0,
         "success": success, "reason": reason, "completion_time": time_needed if success else math.nan,
         "collisions": collisions, "path_length": float(path), "min_distance": float(d_min.min()),
         "peak_force": float(f_norm.max()), "mean_force": float(f_norm.mean()), "mean_speed_b": float(speed_b.mean()),
-        "passivity": True, "condition": cond.name, "subject": int(subject), "seed": int(seed),
+        "passive_port": True, "passive_with_h": True, "passivity_violation_time": None, "condition": cond.name, "subject": int(subject), "seed": int(seed),
         "version": "synthetic", "param_hash": "synthetic", "duration": float(duration),
         "wall_time": time.perf_counter() - start,
     }
