@@ -38,7 +38,8 @@ def _summary(result: TrialResult) -> str:
     m = result.metrics
     return (f"{m['condition']:>4}: success={m['success']} time={m['completion_time']} collisions={m['collisions']} "
             f"path={m['path_length']:.3f} m d_min={m['min_distance']:.4f} m peak_f={m['peak_force']:.2f} N "
-            f"mean_f={m['mean_force']:.2f} N v_B={m['mean_speed_b']:.4f} m/s port passive={m['passive_port']} with H={m['passive_with_h']} "
+            f"mean_f={m['mean_force']:.2f} N v_B={m['mean_speed_b']:.4f} m/s "
+            f"port passive={m['passive_port']} with H={m['passive_with_h']} "
             f"RTF={m['duration'] / m['wall_time']:.2f}")
 
 

@@ -102,9 +102,9 @@ class TrialResult:
     mean_force [N] of the translational |f_m| sent to the device, mean_speed_b [m/s] B's camera,
     passive_port (bool: eq 20 held at the master port, the device plus the cue's tank, within the
     monitor's tolerance), passive_with_h (bool: the same with the storage of eq 18, H included),
-    passivity_violation_time [s] (first violation of the latter, None without one), passivity_surplus [J] (largest surplus of eq 20
-    with the storage of eq 18, H included), port_surplus [J] (eq 20 at the master port: device
-    energy plus the cue's tank, hsc.tank), the tank's totals tank_energy, tank_dissipated,
+    passivity_violation_time [s] (first violation of the latter, None without one), passivity_surplus
+    [J] (largest surplus of eq 20 with the storage of eq 18, H included), port_surplus [J] (eq 20 at
+    the master port: device energy plus the cue's tank, hsc.tank), the tank's totals tank_energy, tank_dissipated,
     tank_drawn, tank_withheld, tank_spilled [J] and tank_scaled_samples, condition, subject, seed, version (hsc),
     param_hash (16 hex), duration [s] simulated, wall_time [s].
 
