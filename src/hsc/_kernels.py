@@ -548,7 +548,9 @@ def to_frame(T, p):
 
 @_jit
 def scale_to_limits(qdot, qdot_max):
-    """qdot scaled by one factor so every |qdot_i| <= qdot_max_i, and whether it was scaled."""
+    """qdot scaled by one factor so every |qdot_i| <= qdot_max_i, and whether it was scaled.
+
+    A NaN or infinite entry gives zeros (scaled): a non-finite command never passes."""
     ratio = abs(qdot[0]) / qdot_max[0]
     for i in range(1, qdot.size):
         r = abs(qdot[i]) / qdot_max[i]
@@ -556,6 +558,8 @@ def scale_to_limits(qdot, qdot_max):
             ratio = r
     if ratio <= 1.0:
         return qdot, False
+    if not ratio < np.inf:  # NaN or inf
+        return np.zeros(qdot.size), True
     return qdot / ratio, True
 
 
@@ -721,13 +725,13 @@ def operator_arm(mode, J, T_world_gripper, u_m, p_world_object, grad, qdot_max, 
 
 @_jit
 def clamp(values, caps):
-    """Per-entry clamp to [-caps, caps], and whether any entry changed (a NaN counts)."""
+    """Per-entry clamp to [-caps, caps], and whether any entry changed (a NaN counts, and becomes 0)."""
     out = np.empty(values.size)
     changed = False
     for i in range(values.size):
         v = values[i]
         c = caps[i]
-        out[i] = -c if v < -c else (c if v > c else v)
+        out[i] = -c if v < -c else (c if v > c else (v if v == v else 0.0))
         if out[i] != v:
             changed = True
     return out, changed

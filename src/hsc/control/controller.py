@@ -23,6 +23,7 @@ from hsc import _kernels
 from hsc.arm import ArmKinematics
 from hsc.conditions import Condition
 from hsc.control.autonomous import autonomous_arm_command
+from hsc.control.guard import all_finite, bounded_vector, check_feature, guard_outputs
 from hsc.control.guidance import guidance_force, saturated, wrench_caps
 from hsc.control.limits import JointRateLimiter
 from hsc.control.operator_arm import LOCKED_AXES, ModeSwitch, OperatorCommand, operator_arm_command
@@ -39,6 +40,7 @@ _FORCE_SATURATED = ControlStatus.FORCE_SATURATED.value
 _A_TARGET_TOO_CLOSE = ControlStatus.A_TARGET_TOO_CLOSE.value
 _CUE_STIFFNESS_LIMITED = ControlStatus.CUE_STIFFNESS_LIMITED.value
 _A_DESCENT_STEP_LIMITED = ControlStatus.A_DESCENT_STEP_LIMITED.value
+_OUTPUT_GUARDED = ControlStatus.OUTPUT_GUARDED.value
 _RATE_FLAGS = {"a": (ControlStatus.A_ACCELERATION_LIMITED.value, ControlStatus.A_JERK_LIMITED.value,
                      ControlStatus.A_VELOCITY_SCALED.value, ControlStatus.A_POSITION_BRAKED.value),
                "b": (ControlStatus.B_ACCELERATION_LIMITED.value, ControlStatus.B_JERK_LIMITED.value,
@@ -46,13 +48,7 @@ _RATE_FLAGS = {"a": (ControlStatus.A_ACCELERATION_LIMITED.value, ControlStatus.A
 DEFAULT_CONTROL_PERIOD = 0.01  # [s] the paper's 100 Hz control loop (sec. IV-A)
 
 
-def _vector(value: object, n: int, what: str) -> np.ndarray:
-    v = np.ascontiguousarray(value, dtype=float)  # contiguous: one compiled signature per kernel
-    # the sum is non-finite iff an entry is (or the entries are absurdly large): one cheap check
-    # (a Python sum over a list of a few floats costs less than ndarray.sum)
-    if v.shape != (n,) or not math.isfinite(sum(v.tolist())):
-        raise InvalidConfiguration(f"{what} must be {n} finite numbers, got {value!r}")
-    return v
+_vector = bounded_vector  # inputs: finite and |entry| <= INPUT_BOUND (hsc.control.guard)
 
 
 @dataclass(frozen=True)
@@ -161,9 +157,12 @@ class SharedController:
         cost = system.cost.evaluate(kin_a, kin_b)
         # status bits as ints, one flag object at the end (enum.Flag operators are slow)
         status = _CONSTRAINT_VIOLATED if any(cost.violated.values()) else 0
+        if not all_finite(cost.value, cost.grad_a, cost.grad_b):  # nothing downstream can be trusted
+            return self._guarded(observation, kin_a, kin_b, cost, status)
 
         if observation.feature_b is not None:
             feature = observation.feature_b
+            check_feature(feature.x, feature.y, feature.Z)
         elif observation.target_b is not None:
             # ideal vision; the camera pose comes from the kinematics, so it needs no rigidity check,
             # and the camera-frame point is finite when the target is
@@ -208,13 +207,43 @@ class SharedController:
         else:
             raw = force = np.zeros(6)
         qdot_a, qdot_b = a.qdot, b.qdot
+        safe = guard_outputs(cost.value, cost.grad_a, cost.grad_b, qdot_a, qdot_b, force)
+        if safe is not None:  # a non-finite intermediate or output: stop demand, no cue (hsc.control.guard)
+            qdot_a, qdot_b, force = safe
+            raw = force
+            status |= _OUTPUT_GUARDED
         if self.limiters:
-            qdot_a, flags_a = self._limit("a", qdot_a, observation.q_a)
-            qdot_b, flags_b = self._limit("b", qdot_b, observation.q_b)
-            status |= flags_a | flags_b
+            qdot_a, qdot_b, flags = self._limit_both(qdot_a, qdot_b, observation)
+            status |= flags
         status = ControlStatus(status | a.status.value | b.status.value)
         return Command(qdot_a, qdot_b, force, mode, status, LOCKED_AXES[mode].copy(),
                        cost, feature, a.distance, raw, kin_a.T_world_tool, kin_b.T_world_tool, a.qdot, b.qdot, S)
+
+    def _guarded(self, observation: Observation, kin_a: ArmKinematics, kin_b: ArmKinematics, cost: CostEvaluation,
+                 status: int) -> Command:
+        """The safe command of hsc.control.guard for a tick whose H or gradients are not finite: zero
+        demand through the rate limits, zero cue, the phase kept, OUTPUT_GUARDED set."""
+        mode = (self.switch.mode or Mode.FAR) if self.condition.shared_control else Mode.TELEOP
+        qdot_a, qdot_b, force = np.zeros(self.system.arm_a.dof), np.zeros(self.system.arm_b.dof), np.zeros(6)
+        status |= _OUTPUT_GUARDED
+        if self.limiters:
+            qdot_a, qdot_b, flags = self._limit_both(qdot_a, qdot_b, observation)
+            status |= flags
+        return Command(qdot_a, qdot_b, force, mode, ControlStatus(status), LOCKED_AXES[mode].copy(), cost, None,
+                       float("nan"), force, kin_a.T_world_tool, kin_b.T_world_tool, np.zeros_like(qdot_a),
+                       np.zeros_like(qdot_b), None)
+
+    def _limit_both(self, qdot_a: np.ndarray, qdot_b: np.ndarray,
+                    observation: Observation) -> tuple[np.ndarray, np.ndarray, int]:
+        """Both arms through their rate limits; a non-finite result (a poisoned limiter state) gives
+        zeros, resets the limiters and sets OUTPUT_GUARDED (hsc.control.guard)."""
+        qdot_a, flags_a = self._limit("a", qdot_a, observation.q_a)
+        qdot_b, flags_b = self._limit("b", qdot_b, observation.q_b)
+        if all_finite(qdot_a, qdot_b):
+            return qdot_a, qdot_b, flags_a | flags_b
+        for limiter in self.limiters.values():
+            limiter.reset()
+        return np.zeros_like(qdot_a), np.zeros_like(qdot_b), flags_a | flags_b | _OUTPUT_GUARDED
 
     def _limit(self, arm: str, qdot: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, int]:
         result = self.limiters[arm].step(qdot, q)

@@ -34,6 +34,7 @@ class ControlStatus(enum.IntFlag):
     A_POSITION_BRAKED = enum.auto()
     B_POSITION_BRAKED = enum.auto()
     A_DESCENT_STEP_LIMITED = enum.auto()
+    OUTPUT_GUARDED = enum.auto()
 
     def describe(self) -> list[str]:
         return [_MESSAGES[flag] for flag in ControlStatus if flag and flag in self]
@@ -59,4 +60,6 @@ _MESSAGES = {
     ControlStatus.B_POSITION_BRAKED: "arm B: a joint's speed capped to stop before its position limit",
     ControlStatus.A_DESCENT_STEP_LIMITED: ("far phase: the orientation's descent of H shortened so one 100 Hz step "
                                            "does not overshoot the minimum along it"),
+    ControlStatus.OUTPUT_GUARDED: ("a non-finite intermediate or command (H, a gradient, a law's velocities or the "
+                                   "cue): zero velocity demand and zero cue this tick (hsc.control.guard)"),
 }
