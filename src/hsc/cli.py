@@ -149,6 +149,15 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from hsc.study.export import export_study
+
+    written = export_study(args.dir, args.out, fmt=args.format, ticks=args.ticks, include_practice=args.practice)
+    for kind, path in written.items():
+        print(f"  {kind:6s} {path}")
+    return 0
+
+
 def _port(text: str) -> int:
     try:
         port = int(text)
@@ -352,6 +361,13 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument("--failed-time", choices=("duration", "exclude"), default="duration",
                          help="completion time of an unsuccessful trial: the time it lasted (default) or left out")
     analyze.set_defaults(func=_cmd_analyze)
+    export = sub.add_parser("export", help="a study folder as tidy tables: one row per trial (and per tick)")
+    export.add_argument("dir", help="study folder")
+    export.add_argument("--format", choices=("csv", "parquet"), default="csv", help="file format (default csv)")
+    export.add_argument("--out", help="folder to write trials.FORMAT (and ticks.FORMAT) into (default DIR/export)")
+    export.add_argument("--ticks", action="store_true", help="also write every trial's time series, one row per tick")
+    export.add_argument("--practice", action="store_true", help="include the practice trials")
+    export.set_defaults(func=_cmd_export)
     teleop = sub.add_parser("teleop", help="drive arm A yourself in a browser (local web app, docs/teleop.md)")
     teleop.add_argument("--condition", default="SHR", help="SHR, SH, SR, S, THR, TH, TR or T (default SHR)")
     teleop.add_argument("--port", type=_port, default=8080,
