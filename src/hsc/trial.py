@@ -35,6 +35,7 @@ import numpy as np
 import hsc
 from hsc.conditions import ALL_CONDITIONS, Condition
 from hsc.control.controller import SharedController
+from hsc.devices.base import ObjectSource
 from hsc.errors import HscError, InvalidParameter, LayoutError
 from hsc.human import SimulatedOperator, SubjectProfile, sample_subject
 from hsc.layout import check_trial_layout
@@ -172,7 +173,8 @@ def make_participant(system: DualArmSystem, condition: Condition, subject: int, 
 
 def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, system: DualArmSystem | None = None,
               params: SystemParams | None = None, rates: SimRates | None = None, timeout: float = 120.0,
-              frame_callback: Callable[[Plant, float], None] | None = None) -> TrialResult:
+              frame_callback: Callable[[Plant, float], None] | None = None,
+              objects: Callable[[SimulatedCell], ObjectSource] | None = None) -> TrialResult:
     """Run one trial of ``condition`` for virtual subject ``subject`` of population ``seed``.
 
     Args:
@@ -213,7 +215,10 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
     operator = make_participant(system, cond, subject, seed, rates, controller.device,
                                 probe.state().T_world_cube[:3, 3])
     cell = SimulatedCell(system, rates, controller.device, operator, plant=probe)
-    loop = ClosedLoop(controller, cell.robot_a, cell.robot_b, cell.device, cell.objects,
+    # objects: the plant's ground truth, or another source built on the cell (e.g. B's camera,
+    # hsc.perception.sim.SimVision.source); a source with summary() adds "perception_<key>" metrics
+    source = cell.objects if objects is None else objects(cell)
+    loop = ClosedLoop(controller, cell.robot_a, cell.robot_b, cell.device, source,
                       LoopConfig(control_hz=rates.control_hz))
     monitor = PassivityMonitor(tolerance=PASSIVITY_TOLERANCE)  # eq 20 with the storage of eq 18 (H included)
     port = PassivityMonitor(tolerance=PASSIVITY_TOLERANCE)  # eq 20 at the master port (device + cue's tank)
@@ -315,5 +320,10 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
         "duration": float(state.t),
         "wall_time": time.perf_counter() - wall_start,
     }
+    summary = getattr(source, "summary", None)
+    if callable(summary):
+        metrics.update({f"perception_{key}": (float(value) if math.isfinite(value) else None)
+                        for key, value in summary().items()})
+        metrics["wall_time"] = time.perf_counter() - wall_start
     return TrialResult(metrics, series, profile, dict(operator.phase_times), tuple(operator.phase_log), first_motion,
                        (system.arm_a.joint_names, system.arm_b.joint_names), rates.control_dt)

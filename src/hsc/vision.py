@@ -42,6 +42,7 @@ class FeatureStatus(enum.Enum):
     BEHIND_CAMERA = "behind_camera"
     TOO_CLOSE = "too_close"
     OUT_OF_VIEW = "out_of_view"
+    NOT_DETECTED = "not_detected"  # a camera's detector has no measurement (hsc.perception)
 
     @property
     def message(self) -> str:
@@ -58,6 +59,7 @@ _STATUS_MESSAGES = {
     FeatureStatus.BEHIND_CAMERA: "point is behind the camera (Z <= 0)",
     FeatureStatus.TOO_CLOSE: f"point is too close to the camera centre (Z < {MIN_DEPTH} m)",
     FeatureStatus.OUT_OF_VIEW: "point is in front of the camera but outside the image",
+    FeatureStatus.NOT_DETECTED: "the camera has not detected the target",
 }
 
 

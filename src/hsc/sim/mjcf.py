@@ -59,6 +59,7 @@ from hsc.environment import Box, Plane
 from hsc.errors import ModelError
 from hsc.layout import ArmLayout, SceneLayout
 from hsc.sim.config import ServoGains, SimRates
+from hsc.sim.markers import add_markers
 from hsc.sim.urdf import Joint, Robot, load_urdf
 from hsc.vision import CameraIntrinsics
 
@@ -267,6 +268,7 @@ def _objects(world: ET.Element, layout: SceneLayout) -> None:
         _geom(body, f"{OBJECT_PREFIX}/{name}", "box", tuple(obj.size), np.eye(4), "world", rgba,
               mass=_num(obj.mass), friction=_num([obj.friction, 0.005, 0.0001]), priority="1", condim="4",
               solref=OBJECT_SOLREF, solimp=OBJECT_SOLIMP)
+        add_markers(body, name, tuple(obj.size), f"{OBJECT_PREFIX}/{name}")  # visual-only tags (hsc.sim.markers)
 
 
 def _sensors(root: ET.Element, layout: SceneLayout, arms: tuple[ArmSpec, ArmSpec]) -> None:

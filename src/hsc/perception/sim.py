@@ -1,0 +1,69 @@
+"""Camera-in-the-loop perception for simulated trials: which vision arm B uses in the plant.
+
+:class:`SimVision` names the vision (``"ideal"``: the true point projected through the kinematics,
+what trials use by default; ``"tag"``: the AprilTag on the parallelepiped's top face, see
+:mod:`hsc.sim.markers`; ``"blob"``: the parallelepiped's green) and the camera's timing, and
+builds the :class:`~hsc.devices.sim_camera.PlantCamera` object source of a simulated cell. It is
+a small frozen value, so a study's worker processes can be handed it.
+
+The blob's apparent area, ``BLOB_AREA`` [m^2], is the silhouette's green area times Z^2/(fx fy)
+in B's home view of the paper scene (measured once with the renderer: 3.96e-3 m^2, the slanted
+0.04 x 0.12 m side faces the camera sees around the tagged top face); the depth estimate is exact
+there and biased elsewhere, as any known-size estimate of a 3D object is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from hsc.devices.sim_camera import CameraTiming, PlantCamera, render_calibration
+from hsc.errors import InvalidParameter
+from hsc.perception.detectors import BlobDetector, Detector, TagDetector
+from hsc.perception.tracker import FeatureTracker
+from hsc.sim.markers import MARKER_THICKNESS, MARKERS
+
+__all__ = ["BLOB_AREA", "VISIONS", "SimVision", "scene_tag_detector"]
+
+VISIONS = ("ideal", "tag", "blob")
+BLOB_AREA = 3.96e-3  # [m^2] module docstring
+
+
+def scene_tag_detector(layout: Any, name: str = "parallelepiped") -> TagDetector:
+    """The detector of the simulated tag on layout object ``name``: its feature point is the
+    object's centre, half the object's height (plus the tag's thickness) behind the tag."""
+    marker = MARKERS.get(name)
+    if marker is None or name not in layout.objects:
+        raise InvalidParameter(f"the simulated scene has no tag on {name!r}")
+    depth = 0.5 * float(layout.objects[name].size[2]) + MARKER_THICKNESS
+    return TagDetector(marker.tag_id, marker.size, (0.0, 0.0, -depth), family=marker.family)
+
+
+@dataclass(frozen=True)
+class SimVision:
+    """``SimVision(mode="tag", timing=CameraTiming())`` (module docstring)."""
+
+    mode: str = "tag"
+    timing: CameraTiming = field(default_factory=CameraTiming)
+
+    def __post_init__(self) -> None:
+        if self.mode not in VISIONS:
+            raise InvalidParameter(f"unknown vision {self.mode!r}; choose from {', '.join(VISIONS)}")
+        if not isinstance(self.timing, CameraTiming):
+            raise InvalidParameter("timing must be a CameraTiming")
+
+    def detector(self, layout: Any) -> Detector | None:
+        if self.mode == "tag":
+            return scene_tag_detector(layout)
+        if self.mode == "blob":
+            return BlobDetector(BLOB_AREA)
+        return None
+
+    def source(self, cell: Any) -> PlantCamera:
+        """The object source of a :class:`hsc.sim.cell.SimulatedCell` with this vision."""
+        plant = cell.plant
+        detector = self.detector(plant.system.layout)
+        tracker = None
+        if detector is not None:
+            tracker = FeatureTracker(detector, render_calibration(plant.model, self.timing.width, self.timing.height))
+        return PlantCamera(cell.hub, tracker, self.timing)

@@ -1,0 +1,118 @@
+"""Camera in the loop: B's camera rendered from the plant, the detectors on it, the camera's rate
+and latency, and a trial servoing B on what the camera sees."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cv2")
+
+from hsc.devices.sim_camera import CameraTiming, PlantCamera, render_calibration  # noqa: E402
+from hsc.perception.detectors import BlobDetector, DetectionStatus  # noqa: E402
+from hsc.perception.sim import BLOB_AREA, SimVision, scene_tag_detector  # noqa: E402
+from hsc.perception.tracker import FeatureTracker  # noqa: E402
+from hsc.sim.render import renderer_available  # noqa: E402
+from hsc.vision import FeatureStatus, project_point  # noqa: E402
+
+ok, why = renderer_available()
+pytestmark = pytest.mark.skipif(not ok, reason=why)
+
+
+@pytest.fixture(scope="module")
+def cell():
+    import hsc
+    from hsc.sim.cell import SimulatedCell
+
+    return SimulatedCell(hsc.paper_system())
+
+
+def test_detectors_on_the_rendered_home_view(cell) -> None:
+    from hsc.sim.render import render
+
+    cell.reset()
+    plant = cell.plant
+    calibration = render_calibration(plant.model, 320, 240)
+    image = render(plant, "B_camera", 320, 240)
+    truth = project_point(plant.camera_pose(), plant.state().object_poses["parallelepiped"][:3, 3])
+    tag = scene_tag_detector(plant.system.layout).detect(image, calibration)
+    blob = BlobDetector(BLOB_AREA).detect(image, calibration)
+    assert tag.status is DetectionStatus.SEEN and blob.status is DetectionStatus.SEEN
+    err_tag = calibration.fx * math.hypot(tag.x - truth.x, tag.y - truth.y)
+    err_blob = calibration.fx * math.hypot(blob.x - truth.x, blob.y - truth.y)
+    assert err_tag < 1.0  # the tag's pose puts the box's centre within a pixel
+    assert 1.0 < err_blob < 8.0  # the silhouette's centroid is not the centre's projection
+    assert abs(tag.Z / truth.Z - 1) < 0.02
+    assert abs(blob.Z / truth.Z - 1) < 0.01  # BLOB_AREA is calibrated in this view
+
+
+def test_camera_rate_and_latency(cell) -> None:
+    """Images at the camera's rate; a result is used from latency after its capture on."""
+    cell.reset()
+    plant = cell.plant
+    timing = CameraTiming(rate_hz=20.0, latency=0.07, width=320, height=240)
+    tracker = FeatureTracker(scene_tag_detector(plant.system.layout), render_calibration(plant.model, 320, 240))
+    source = PlantCamera(cell.hub, tracker, timing)
+    cell.hub.qdot["b"] = np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0])  # B turns slowly: the feature moves
+    used_stamps = []
+    for _ in range(40):  # 0.4 s at 100 Hz
+        sample = source.read()
+        assert sample.feature_b is not None and sample.feature_b.status is FeatureStatus.OK
+        assert source._current is not None
+        used_stamps.append((cell.hub.stamp, source._current.stamp))
+        cell.hub.step()
+    captures = [f["t"] for f in source.frames]
+    np.testing.assert_allclose(captures, np.arange(len(captures)) * 0.05, atol=1e-9)
+    assert len(captures) == 8
+    for now, stamp in used_stamps[1:]:
+        newest_ready = max(c for c in captures if c + 0.07 <= now + 1e-9) if now >= 0.07 - 1e-9 else 0.0
+        assert stamp == pytest.approx(newest_ready)
+    summary = source.summary()
+    assert summary["seen"] == 1.0 and summary["err_px_p95"] < 3.0
+    assert summary["used_err_px_p95"] > summary["err_px_p95"]  # latency adds to the detector's error
+
+
+def test_ideal_vision_is_the_true_point(cell) -> None:
+    cell.reset()
+    source = SimVision("ideal").source(cell)
+    sample = source.read()
+    assert sample.feature_b is None
+    np.testing.assert_array_equal(sample.target_b, cell.state.object_poses["parallelepiped"][:3, 3])
+    assert source.frames == []
+
+
+def test_lost_target_falls_back_to_its_last_world_position(cell) -> None:
+    cell.reset()
+    plant = cell.plant
+    tracker = FeatureTracker(scene_tag_detector(plant.system.layout), render_calibration(plant.model, 320, 240))
+    source = PlantCamera(cell.hub, tracker, CameraTiming(rate_hz=100.0, latency=0.0))
+    first = source.read()
+    assert first.feature_b is not None
+    tracker.detector = BlobDetector(1e-3, (0, 0, 0), (0, 0, 0))  # finds nothing from now on
+    cell.hub.step()
+    hidden = source.read()
+    assert hidden.feature_b is None and hidden.target_b is not None
+    truth = plant.state().object_poses["parallelepiped"][:3, 3]
+    assert np.linalg.norm(hidden.target_b - truth) < 0.005
+    assert source.frames[-1]["status"] == "occluded"
+
+
+def test_trial_servoes_b_on_the_detected_tag() -> None:
+    from hsc.trial import run_trial
+
+    used = []
+
+    def source(cell):
+        camera = SimVision("tag", CameraTiming(rate_hz=25.0, latency=0.04)).source(cell)
+        used.append(camera)
+        return camera
+
+    result = run_trial("SHR", 0, 0, timeout=1.5, objects=source)
+    m = result.metrics
+    assert m["perception_frames"] == pytest.approx(1.5 * 25 + 1, abs=1)
+    assert m["perception_seen"] > 0.9
+    assert m["perception_err_px_p95"] < 2.0
+    assert m["perception_task_err_max"] < 0.02  # B keeps the box's centre near s_d
+    assert m["perception_out_of_view"] == 0.0
