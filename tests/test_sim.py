@@ -376,7 +376,8 @@ def test_b_camera_image_follows_the_pinhole_model(plant: Plant, system: hsc.Dual
     image = render(plant, CAMERA_NAME, intr.width, intr.height).astype(int)
     green = (image[..., 1] > 100) & (image[..., 0] < 90) & (image[..., 2] < 90)
     assert green.sum() > 500
-    rows, cols = np.nonzero(green)
+    tag = np.all(image > 200, axis=-1) | np.all(image < 40, axis=-1)  # the AprilTag on its top (hsc.sim.markers)
+    rows, cols = np.nonzero(green | tag)
     T_cam = system.arm_b.tool_pose(state.q_b)
     T_box = state.T_world_parallelepiped
     assert T_box is not None

@@ -2,7 +2,7 @@
 the hand-eye transform), fiducial and colour-blob detectors that turn an image into B's point
 feature, and a tracker that tells an occluded target from a lost one (docs/perception.md).
 
-The detectors need OpenCV (``pip install 'hsc[vision]'``); it is imported when one is built.
+The detectors need OpenCV (the ``vision`` extra); it is imported when one is built.
 """
 
 from hsc.perception.calibration import CameraCalibration, load_camera_info, pose_from_xyz_rpy

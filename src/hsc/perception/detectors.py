@@ -19,7 +19,7 @@ Both return a :class:`Detection`: ``SEEN``, ``AT_BORDER`` (found, but touching t
 so part of it may be cut off) or ``LOST``; :class:`hsc.perception.tracker.FeatureTracker` turns a
 loss inside the image into ``OCCLUDED``. Images are (H, W, 3) uint8 RGB or (H, W) uint8 grey, row 0
 at the top, pixel (u, v) = (column, row) with pixel centres at integers (OpenCV's convention).
-OpenCV (``pip install 'hsc[vision]'``) is imported when a detector is built.
+OpenCV (the ``vision`` extra) is imported when a detector is built.
 """
 
 from __future__ import annotations
@@ -43,13 +43,14 @@ DEFAULT_BORDER_MARGIN = 8.0  # [px] a detection closer than this to the image bo
 
 def import_cv2() -> Any:
     """OpenCV with its contrib ArUco module, or a one-line error naming what to install."""
-    try:
-        import cv2
-    except ImportError as exc:
-        raise DeviceUnavailable(f"the perception detectors need OpenCV ({exc}); pip install 'hsc[vision]'") from None
+    from hsc.extras import install_hint, require
+
+    require("vision", "the perception detectors")
+    import cv2
+
     if not hasattr(cv2, "aruco"):
-        raise DeviceUnavailable("this OpenCV has no aruco module; pip install 'hsc[vision]' "
-                                "(opencv-contrib-python-headless)")
+        raise DeviceUnavailable(f"this OpenCV has no aruco module (opencv-contrib-python-headless): "
+                                f"{install_hint('vision')}")
     return cv2
 
 
