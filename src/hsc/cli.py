@@ -55,6 +55,7 @@ def _cmd_trial(args: argparse.Namespace) -> int:
 
     from hsc.trial import run_trial
     from hsc.trial_io import (
+        MCAP_FOLDER,
         METRICS_FILE,
         PLOT_FILE,
         SERIES_FILE,
@@ -82,6 +83,11 @@ def _cmd_trial(args: argparse.Namespace) -> int:
     written = [METRICS_FILE, SERIES_FILE, PLOT_FILE]
     if recorder is not None and recorder.save(out / VIDEO_FILE) is not None:
         written.append(VIDEO_FILE)
+    if args.mcap:
+        from hsc.mcap_log import write_mcap
+
+        write_mcap(result.series, out / MCAP_FOLDER, result.file_metadata())
+        written.append(MCAP_FOLDER)
     write_metrics(m, out)  # last: its presence marks a complete output folder
     print(f"trial {m['condition']} subject {m['subject']} seed {m['seed']}: "
           f"{'SUCCESS' if m['success'] else 'FAILED (' + str(m['reason']) + ')'}")
@@ -327,6 +333,8 @@ def build_parser() -> argparse.ArgumentParser:
     trial.add_argument("--timeout", type=float, default=120.0, help="simulated seconds before giving up")
     trial.add_argument("--params", help="parameter TOML file")
     trial.add_argument("--video", action="store_true", help="also write an MP4 (needs an OpenGL backend)")
+    trial.add_argument("--mcap", action="store_true",
+                       help="also write the series as a rosbag2/MCAP log with ROS 2 message types (extra [mcap])")
     trial.set_defaults(func=_cmd_trial)
     study = sub.add_parser("study", help="run or resume a virtual user study (sec. IV); `hsc study import DIR CSV` "
                            "adds real participants", description="Run N simulated subjects through the eight "

@@ -21,7 +21,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "teleop": ("viser",),  # the browser teleoperation server (with [sim])
     "video": ("imageio", "imageio_ffmpeg"),  # MP4 of a trial
     "vision": ("cv2", "yaml"),  # B's camera: tag and blob detectors, camera_info files
-    "mcap": ("mcap", "mcap_ros2"),  # MCAP logs with ROS 2 message types
+    "mcap": ("rosbags",),  # MCAP logs with ROS 2 message types (hsc.mcap_log)
     "ros2": ("rclpy",),  # hsc run, hsc sim-robot, hsc sim-device
     "ray": ("ray",),  # a study on a Ray cluster
 }

@@ -22,6 +22,7 @@ METRICS_FILE = "metrics.json"
 SERIES_FILE = "timeseries.parquet"
 PLOT_FILE = "trial.png"
 VIDEO_FILE = "trial.mp4"
+MCAP_FOLDER = "trial_mcap"  # a rosbag2 folder with one .mcap (hsc.mcap_log)
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
