@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
 import json
+
+import pytest
 
 from hsc.cli import main
 
@@ -26,3 +29,51 @@ def test_cost_given_configuration_and_errors(capsys):
     assert main(["cost", "--q-a", "0,1"]) == 2
     assert "shape (6,)" in capsys.readouterr().err
     assert main(["cost", "--config", "nowhere"]) == 2
+
+
+def test_every_help_example_parses_and_every_subcommand_describes_itself():
+    import shlex
+
+    from hsc.cli import EXAMPLES, build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(sub.choices) <= set(EXAMPLES), set(sub.choices) - set(EXAMPLES)
+    for name, lines in EXAMPLES.items():
+        assert lines, name
+        for line in lines:
+            argv = shlex.split(line)[1:]
+            args = parser.parse_args(_join(argv))
+            if name is not None:
+                assert args.command == name, line
+    for name, child in sub.choices.items():
+        text = child.format_help()
+        assert child.description and "examples:" in text, name
+
+
+def _join(argv):
+    from hsc.cli import _join_negative_vectors
+
+    return _join_negative_vectors(argv)
+
+
+def test_version_negative_vectors_and_defaults_in_help(capsys):
+    import hsc
+    from hsc.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0 and capsys.readouterr().out.strip() == f"hsc {hsc.__version__}"
+    assert main(["cost", "--q-b", "-0.77,0.1,0.4,0,0.3,0", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["q_b"][0] == -0.77
+    with pytest.raises(SystemExit):
+        main(["trial", "--help"])
+    assert "(default: 120.0)" in capsys.readouterr().out
+
+
+def test_a_timed_out_trial_exits_1(tmp_path, capsys):
+    from hsc.cli import main
+
+    assert main(["trial", "--condition", "SHR", "--timeout", "0.3", "--out", str(tmp_path / "t")]) == 1
+    assert "FAILED (timeout" in capsys.readouterr().out

@@ -114,7 +114,7 @@ def test_shr_trial_through_ros2_then_robot_lost(graph):
     everyone = lambda: robot.alive() and device.alive() and run.alive()  # noqa: E731
     lifted = wait_until(lambda: bool(monitor.sim_status.get("success")), 60.0, alive=everyone)
     assert lifted, f"no lift: {monitor.sim_status}\n{robot.output()}\n{device.output()}\n{run.output()}"
-    assert any("SUCCESS: cube lifted" in line for line in robot.stdout)
+    assert any("SUCCESS: cube lifted" in line for line in robot.stderr)  # the node logs it (hsc.ros2.sim_robot)
     assert monitor.sim_status["rejected"] == {"a": 0, "b": 0}
 
     killed = time.monotonic()

@@ -196,7 +196,8 @@ def test_saved_file_runs_with_hsc_trial(tmp_path, capsys):
     tuning = Tuning(SystemParams())
     tuning.apply("control.k_M", 1.5)
     path = tuning.save(tmp_path / "tuned.toml")
-    assert main(["trial", "--params", str(path), "--timeout", "0.05", "--out", str(tmp_path / "out")]) == 0
+    # the file loads and the trial runs (it times out after 0.05 s: exit code 1, a failed trial)
+    assert main(["trial", "--params", str(path), "--timeout", "0.05", "--out", str(tmp_path / "out")]) == 1
     assert "trial SHR" in capsys.readouterr().out
 
 

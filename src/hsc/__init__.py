@@ -6,6 +6,7 @@ IEEE RA-L 2018); equation numbers in docstrings are the paper's.
 
 from __future__ import annotations
 
+import logging
 from importlib.metadata import PackageNotFoundError, version
 
 from hsc.arm import Arm, ArmKinematics
@@ -36,6 +37,9 @@ from hsc.params import (
 )
 from hsc.spheres import SphereModel, spheres_from_urdf
 from hsc.system import DualArmSystem, paper_system
+
+# the library logs (one logger per module under "hsc"); the CLI installs a handler, a host program may
+logging.getLogger("hsc").addHandler(logging.NullHandler())
 
 try:
     __version__ = version(DISTRIBUTION)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from collections.abc import Sequence
 
@@ -97,7 +98,7 @@ def _cmd_trial(args: argparse.Namespace) -> int:
         value = m.get(key)
         print(f"  {key:17s} {value:.4g}" if isinstance(value, float) else f"  {key:17s} {value}")
     print(f"  wrote {', '.join(written)} to {out}")
-    return 0
+    return 0 if m["success"] else 1  # a failed or timed-out trial is a failure for scripts too
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
@@ -315,7 +316,14 @@ def _add_ros_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hsc", description="Haptic shared control of two arms.")
+    import hsc
+
+    parser = argparse.ArgumentParser(prog="hsc", description="Haptic shared control of two arms sharing a workspace "
+                                     "(the paper's method in simulation and on robots). `hsc COMMAND --help` for "
+                                     "each command.", epilog=_examples(None), formatter_class=_HelpFormatter)
+    parser.add_argument("--version", action="version", version=f"hsc {hsc.__version__}")
+    parser.add_argument("--log-level", choices=("debug", "info", "warning", "error"), default="info",
+                        help="how much the library logs on stderr")
     sub = parser.add_subparsers(dest="command", required=True)
     cost = sub.add_parser("cost", help="cost breakdown of H at a configuration of the paper scene")
     cost.add_argument("--config", default="pregrasp", help="named configuration of the layout (default pregrasp)")
@@ -401,11 +409,93 @@ def build_parser() -> argparse.ArgumentParser:
     teleop.add_argument("--duration", type=float, default=None, help="stop after this many seconds (scripts)")
     teleop.set_defaults(func=_cmd_teleop)
     _add_ros_commands(sub)
+    _describe(sub)
     return parser
 
 
+# one example (or a few) per subcommand, shown under its --help
+EXAMPLES: dict[str | None, tuple[str, ...]] = {
+    None: ("hsc trial --condition SHR --subject 0 --out out/trial", "hsc study --subjects 15 --out out/study",
+           "hsc analyze out/study"),
+    "cost": ("hsc cost --config pregrasp", "hsc cost --q-a 0,-0.5,0.3,0,0.6,0 --q-b -0.77,0.1,0.4,0,0.3,0 --json"),
+    "trial": ("hsc trial --condition SHR --subject 0 --seed 0 --out out/trial",
+              "hsc trial --condition TH --subject 3 --timeout 60 --mcap --out out/th3"),
+    "study": ("hsc study --subjects 15 --out out/study --workers 2", "hsc study import out/real trials.csv"),
+    "analyze": ("hsc analyze out/study", "hsc analyze out/study --out out/report --failed-time exclude"),
+    "export": ("hsc export out/study", "hsc export out/study --format parquet --ticks --out out/tables"),
+    "teleop": ("hsc teleop", "hsc teleop --condition SH --ghost"),
+    "run": ("hsc run --robot sim --device sim --condition SHR --duration 30",
+            "hsc run --robot ros2 --device forcedimension --condition SHR"),
+    "sim-robot": ("hsc sim-robot --duration 60",),
+    "sim-device": ("hsc sim-device --condition SHR --duration 60",),
+}
+# options that take a comma-separated vector, which may start with a minus sign
+VECTOR_OPTIONS = ("--q-a", "--q-b")
+
+
+def _examples(name: str | None) -> str:
+    lines = EXAMPLES.get(name, ())
+    return ("examples:\n" + "\n".join(f"  {line}" for line in lines)) if lines else ""
+
+
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the examples' line breaks and shows each option's default unless its help already does."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if ("default" not in text and action.default not in (None, False, argparse.SUPPRESS)
+                and action.option_strings and action.nargs != 0):
+            text += " (default: %(default)s)"
+        return text
+
+
+def _describe(sub: argparse._SubParsersAction) -> None:
+    """Give every subcommand a description (its help line), its examples and the help formatter."""
+    helps = {action.dest: action.help for action in sub._choices_actions}
+    for name, parser in sub.choices.items():
+        parser.formatter_class = _HelpFormatter
+        if not parser.description:
+            parser.description = helps.get(name)
+        if not parser.epilog:
+            parser.epilog = _examples(name)
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                _describe(action)
+
+
+def _join_negative_vectors(argv: Sequence[str]) -> list[str]:
+    """``--q-b -0.77,0.1`` as ``--q-b=-0.77,0.1``: argparse would read the value as an option."""
+    out: list[str] = []
+    args = list(argv)
+    k = 0
+    while k < len(args):
+        if args[k] in VECTOR_OPTIONS and k + 1 < len(args) and re.match(r"-\.?\d", args[k + 1]):
+            out.append(f"{args[k]}={args[k + 1]}")
+            k += 2
+            continue
+        out.append(args[k])
+        k += 1
+    return out
+
+
+def configure_logging(level: str) -> None:
+    """The CLI's handler for the library's loggers ("hsc.*"): one line per record on stderr."""
+    import logging
+
+    logger = logging.getLogger("hsc")
+    for handler in list(logger.handlers):
+        if getattr(handler, "_hsc_cli", False):
+            logger.removeHandler(handler)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("hsc: %(levelname)s: %(message)s [%(name)s]"))
+    handler._hsc_cli = True  # type: ignore[attr-defined]
+    logger.addHandler(handler)
+    logger.setLevel(level.upper())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_join_negative_vectors(sys.argv[1:] if argv is None else argv))
+    configure_logging(args.log_level)
     try:
         return int(args.func(args))
     except HscError as exc:

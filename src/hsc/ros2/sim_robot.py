@@ -34,9 +34,9 @@ from __future__ import annotations
 
 import functools
 import json
+import logging
 import math
 import signal
-import sys
 import threading
 import time
 from typing import Any
@@ -54,6 +54,8 @@ __all__ = ["SimRobotNode", "main"]
 
 STATUS_PERIOD = 0.1  # [s]
 WORLD_FRAME = "world"
+
+_log = logging.getLogger(__name__)
 
 
 class _ArmPort:
@@ -75,15 +77,14 @@ class _ArmPort:
             self.rejected += 1
             if not self.warned:
                 self.warned = True
-                print(f"hsc sim-robot: ignoring a command on {topic} with {data.size} values (arm has {self.dof} "
-                      "joints); the previous command is held", file=sys.stderr, flush=True)
+                _log.warning("ignoring a command on %s with %d values (arm has %d joints); the previous command "
+                             "is held", topic, data.size, self.dof)
             return
         if not math.isfinite(float(np.sum(data))):
             self.rejected += 1
             if not self.warned:
                 self.warned = True
-                print(f"hsc sim-robot: a command on {topic} has non-finite entries; stopping that arm",
-                      file=sys.stderr, flush=True)
+                _log.warning("a command on %s has non-finite entries; stopping that arm", topic)
             data = np.zeros(self.dof)
         self.command = data
         self.stamp = now
@@ -165,8 +166,8 @@ class SimRobotNode:
         self.publish(self.state)
         if self.success_time is None and self.state.cube_grasped_and_lifted(LIFT_SUCCESS_HEIGHT):
             self.success_time = self.state.t
-            print(f"hsc sim-robot: SUCCESS: cube lifted at t={self.state.t:.2f} s "
-                  f"({self.state.ab_contact_events} A-B collisions)", flush=True)
+            _log.info("SUCCESS: cube lifted at t=%.2f s (%d A-B collisions)", self.state.t,
+                      self.state.ab_contact_events)
             self.publish_status(force=True)
         return self.state
 
@@ -245,8 +246,7 @@ class SimRobotNode:
                 self.step_once()
             except HscError as exc:
                 self.failure = str(exc)
-                print(f"hsc sim-robot: error: the plant failed at t={self.state.t:.2f} s: {exc}", file=sys.stderr,
-                      flush=True)
+                _log.error("the plant failed at t=%.2f s: %s", self.state.t, exc)
                 code = 1
                 break
             if exit_on_success and self.success_time is not None and linger_until is None:

@@ -203,44 +203,29 @@ def _worker_init(parent_pid: int) -> None:
 
 
 class _Progress:
-    """tqdm on stderr when available, else a plain line with the rate and ETA."""
+    """A tqdm bar on stderr (tqdm comes with the [study] extra); nothing when disabled."""
 
     def __init__(self, total: int, initial: int, enabled: bool, desc: str) -> None:
         self.total, self.count, self.enabled, self.desc = total, initial, enabled, desc
         self.failed = 0
-        self._start, self._initial = time.monotonic(), initial
         self._bar: Any = None
         if enabled:
-            try:
-                from tqdm import tqdm
+            from tqdm import tqdm
 
-                self._bar = tqdm(total=total, initial=initial, desc=desc, unit="trial", file=sys.stderr,
-                                 dynamic_ncols=True, smoothing=0.05)
-            except ImportError:
-                self._bar = None
+            self._bar = tqdm(total=total, initial=initial, desc=desc, unit="trial", file=sys.stderr,
+                             dynamic_ncols=True, smoothing=0.05)
 
     def update(self, failed: bool) -> None:
         self.count += 1
         self.failed += int(failed)
-        if not self.enabled:
-            return
         if self._bar is not None:
             if failed:
                 self._bar.set_postfix(failed=self.failed, refresh=False)
             self._bar.update(1)
-            return
-        elapsed = time.monotonic() - self._start
-        ran = self.count - self._initial
-        eta = elapsed / ran * (self.total - self.count) if ran else float("nan")
-        print(f"\r{self.desc}: {self.count}/{self.total} ({100 * self.count / max(self.total, 1):.0f}%) "
-              f"elapsed {elapsed:.0f} s, ETA {eta:.0f} s" + (f", {self.failed} failed" if self.failed else ""),
-              end="", file=sys.stderr, flush=True)
 
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
-        elif self.enabled:
-            print(file=sys.stderr)
 
 
 # --------------------------------------------------------------------------- executors

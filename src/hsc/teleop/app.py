@@ -15,6 +15,7 @@ the device workspace sphere, the device handle and the cue arrow) is drawn at
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import threading
 import time
@@ -47,6 +48,7 @@ CAMERA_LOOK_AT = (0.1, -0.4, 0.3)
 CUE_SCALE = 0.02  # [m/N] length of the cue arrow per newton
 TORQUE_SCALE = 0.2  # [m/(N m)]
 _HEARTBEAT_KEY = "hsc-teleop-heartbeat"
+_log = logging.getLogger(__name__)
 _IMAGE_SIZE = (160, 120)  # [px] image-plane picture
 
 
@@ -377,6 +379,10 @@ class TeleopApp:
         if on:
             ok, message = self.spacemouse.open()
             self._message.content = message if ok else f"**SpaceMouse unavailable:** {message}"
+            if ok:
+                _log.info("SpaceMouse: %s", message)
+            else:
+                _log.warning("SpaceMouse unavailable: %s", message)
             if not ok and self._use_spacemouse.value:
                 self._assign(self._use_spacemouse, False)
         else:
