@@ -115,7 +115,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
         summary = run_study(args.out, args.subjects, seed=args.seed, params=args.params, practice=args.practice,
                             executor=args.executor, workers=args.workers, address=args.address,
                             trial_fn=args.trial_fn, timeout=args.timeout, layout=args.layout,
-                            seed_scheme=args.seed_scheme, progress=not args.no_progress)
+                            seed_scheme=args.seed_scheme, progress=not args.no_progress,
+                            max_trials=args.max_trials)
     except StudyInterrupted as exc:
         print(f"hsc study: {exc}", file=sys.stderr)
         return 1
@@ -362,6 +363,8 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--params", help="parameter TOML file")
     study.add_argument("--layout", help="scene layout TOML (default: the paper scene)")
     study.add_argument("--no-progress", action="store_true", help="no progress bar")
+    study.add_argument("--max-trials", type=int, default=100_000,
+                       help="refuse to plan more trials than this (default 100000)")
     study.add_argument("--trial-fn", default=None, help=argparse.SUPPRESS)  # module:function, for tests
     study_sub = study.add_subparsers(dest="study_command", metavar="{import}")
     study_import = study_sub.add_parser("import", help="import real participants' trials and ratings from a CSV "

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from hsc.conditions import ALL_CONDITIONS
 from hsc.errors import HscError, InvalidParameter
 from hsc.extras import MissingExtra, install_hint
 from hsc.params import SystemParams
@@ -309,11 +310,16 @@ def _rates_dict(rates: Any) -> dict[str, Any] | None:
     return asdict(rates)
 
 
+# planned trials a study may have unless asked for more: 12,500 subjects, far beyond any real study,
+# and still a creation of seconds (10 M subjects would plan 80 M rows in one transaction)
+MAX_PLANNED_TRIALS = 100_000
+
+
 def study_config(subjects: int, *, seed: int = 0, params: SystemParams | str | Path | None = None,
                  practice: bool = False, timeout: float = 120.0, layout: str | Path | None = None,
                  rates: Any = None, trial_fn: str | TrialFn | None = None,
-                 seed_scheme: str = "population") -> StudyConfig:
-    """The :class:`StudyConfig` a study folder is identified by."""
+                 seed_scheme: str = "population", max_trials: int = MAX_PLANNED_TRIALS) -> StudyConfig:
+    """The :class:`StudyConfig` a study folder is identified by (InvalidParameter beyond ``max_trials``)."""
     from hsc import __version__
     from hsc.layout import PAPER_LAYOUT
 
@@ -333,7 +339,11 @@ def study_config(subjects: int, *, seed: int = 0, params: SystemParams | str | P
     if not layout_path.is_file():
         raise InvalidParameter(f"layout file not found: {layout_path}")
     rates_dict = _rates_dict(rates)
-    StudyDesign(subjects, seed, practice, seed_scheme)  # validates
+    design = StudyDesign(subjects, seed, practice, seed_scheme)  # validates
+    planned = design.subjects * (len(ALL_CONDITIONS) + (1 if practice else 0))
+    if planned > max_trials:
+        raise InvalidParameter(f"{subjects} subjects plan {planned} trials; a study has at most {max_trials} trials "
+                               "unless asked for more (max_trials=, hsc study --max-trials N)")
     return StudyConfig(
         subjects=subjects, seed=seed, seed_scheme=seed_scheme, practice=bool(practice), timeout=float(timeout),
         params_toml=toml,
@@ -356,7 +366,7 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
               practice: bool = False, executor: str = "local", workers: int | None = None,
               address: str | None = None, trial_fn: str | TrialFn | None = None, timeout: float = 120.0,
               layout: str | Path | None = None, rates: Any = None, seed_scheme: str = "population",
-              progress: bool = True) -> StudySummary:
+              progress: bool = True, max_trials: int = MAX_PLANNED_TRIALS) -> StudySummary:
     """Run (or resume) the virtual study in ``out_dir``; returns a :class:`StudySummary`.
 
     ``subjects`` simulated participants do the eight conditions in Williams-square order
@@ -382,9 +392,9 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
                                    "module-level function or executor='serial'")
     if isinstance(trial_fn, str):
         resolve_trial_fn(trial_fn)  # fail early, in this process, on a wrong name
-    _check_study_layout(layout, params)
     config = study_config(subjects, seed=seed, params=params, practice=practice, timeout=timeout, layout=layout,
-                          rates=rates, trial_fn=trial_fn, seed_scheme=seed_scheme)
+                          rates=rates, trial_fn=trial_fn, seed_scheme=seed_scheme, max_trials=max_trials)
+    _check_study_layout(layout, params)
     t_start = time.perf_counter()
     with StudyStore.create_simulated(out_dir, config) as store:
         store.lock()

@@ -9,8 +9,15 @@ Crash safety:
   therefore either done with its file complete, or not done;
 * :meth:`StudyStore.recover` (run before every resume) deletes stray ``*.part`` files and the
   series of trials that are not done, and puts done trials whose file has vanished back to
-  pending, so the runner redoes exactly the trials that have no complete record;
-* a lock file (``study.lock``, ``flock``) keeps two runners out of one folder.
+  pending, so the runner redoes exactly the trials that have no complete record (a done trial's
+  file must exist and its Parquet footer read; an unreadable one is deleted and redone);
+* a lock file (``study.lock``, ``flock``) keeps two runners out of one folder;
+* a new database is built complete (schema and planned trials) in a temporary file of the folder
+  and hard-linked to ``study.sqlite`` in one step, so an interrupted creation leaves no half-made
+  study (only a temporary file, removed by the next creation), and of two creators racing for
+  one folder exactly one makes it: the other opens it (and is then refused by the run lock or by
+  a different configuration, with that message). A ``study.sqlite`` without any table (left by
+  an interrupted creation of an older hsc) counts as not yet created.
 
 Only the parent process of a run writes here; workers return their results to it.
 """
@@ -21,6 +28,7 @@ import contextlib
 import json
 import math
 import os
+import secrets
 import sqlite3
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -38,6 +46,7 @@ DB_FILE = "study.sqlite"
 LOCK_FILE = "study.lock"
 TRIALS_DIR = "trials"
 SCHEMA_VERSION = 1
+CREATING_SUFFIX = ".creating"  # temporary database of a creation in progress (or interrupted)
 
 SCHEMA = """
 CREATE TABLE study (
@@ -195,6 +204,34 @@ def fsync_dir(path: Path) -> None:
             os.close(fd)
 
 
+def _series_reads(path: Path) -> bool:
+    """Whether a trial's Parquet file exists and its footer and schema read (a truncated or
+    overwritten file does not)."""
+    if not path.is_file():
+        return False
+    import pyarrow.parquet as pq
+
+    try:
+        pq.read_metadata(path)
+    except Exception:  # pyarrow raises ArrowInvalid (a ValueError), OSError and others
+        return False
+    return True
+
+
+def _has_no_tables(db: Path) -> bool:
+    """Whether ``db`` is an empty SQLite file or one without any table (an interrupted creation)."""
+    try:
+        if db.stat().st_size == 0:
+            return True
+        conn = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=30.0)
+        try:
+            return conn.execute("SELECT COUNT(*) FROM sqlite_master WHERE type = 'table'").fetchone()[0] == 0
+        finally:
+            conn.close()
+    except (OSError, sqlite3.DatabaseError):
+        return False  # unreadable: open() says why
+
+
 class StudyStore:
     """Access to one study folder. Open with :meth:`create_simulated`, :meth:`create_imported`
     or :meth:`open`; use as a context manager (closes the connection)."""
@@ -238,66 +275,103 @@ class StudyStore:
         return cls(folder, conn)
 
     @classmethod
-    def _create(cls, folder: Path) -> StudyStore:
+    def _create(cls, folder: Path, fill: Any) -> StudyStore:
+        """Build the database with ``fill(store)`` (in one transaction) in a temporary file, then
+        link it into place (module docstring); returns the store opened on the final file."""
+        db = folder / DB_FILE
         if folder.exists() and not folder.is_dir():
             raise StudyFolderError(f"{folder} exists and is not a folder")
-        if folder.is_dir() and any(folder.iterdir()) and not (folder / DB_FILE).exists():
+        if db.is_file() and _has_no_tables(db):
+            for suffix in ("", "-wal", "-shm"):
+                Path(f"{db}{suffix}").unlink(missing_ok=True)
+        if folder.is_dir() and not db.exists() and any(
+                p.name not in (TRIALS_DIR, LOCK_FILE) and not p.name.startswith(f".{DB_FILE}.")
+                for p in folder.iterdir()):
             raise StudyFolderError(f"{folder} exists, is not empty and is not a study folder; choose another --out")
-        folder.mkdir(parents=True, exist_ok=True)
-        (folder / TRIALS_DIR).mkdir(exist_ok=True)
-        conn = cls._connect(folder / DB_FILE)
-        return cls(folder, conn)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / TRIALS_DIR).mkdir(exist_ok=True)
+            tmp = folder / f".{DB_FILE}.{os.getpid()}-{secrets.token_hex(6)}{CREATING_SUFFIX}"
+            conn = sqlite3.connect(tmp, isolation_level=None, timeout=30.0)
+            try:
+                conn.execute("PRAGMA journal_mode=DELETE")  # one self-contained file to link into place
+                conn.execute("PRAGMA synchronous=FULL")
+                conn.execute("PRAGMA foreign_keys=ON")
+                conn.row_factory = sqlite3.Row
+                builder = cls(folder, conn)
+                with builder.transaction():
+                    fill(builder)
+                conn.close()
+                with open(tmp, "rb") as f:
+                    os.fsync(f.fileno())
+            except BaseException:  # Ctrl-C, disk full, ...: no trace (a kill's leftover goes at the next recover)
+                conn.close()
+                for leftover in (tmp, Path(f"{tmp}-journal")):
+                    leftover.unlink(missing_ok=True)
+                raise
+            try:
+                os.link(tmp, db)  # atomic, and fails if another creator was first
+            except (FileExistsError, FileNotFoundError):
+                pass  # that creator's database stands (its recovery may have removed our file): opened below
+            finally:
+                tmp.unlink(missing_ok=True)
+            fsync_dir(folder)
+        except OSError as exc:
+            raise StudyFolderError(f"cannot create the study folder {folder}: {exc.strerror or exc}") from exc
+        return cls.open(folder)
 
     @classmethod
     def create_simulated(cls, folder: str | Path, config: StudyConfig) -> StudyStore:
         """Open the folder of a simulated study, creating it (with all trials pending) if new.
         An existing folder must have been made with the same ``config``."""
         folder = Path(folder)
-        if (folder / DB_FILE).is_file():
-            store = cls.open(folder)
-            try:
-                store.check_config(config)
-            except BaseException:
-                store.close()
-                raise
-            return store
-        store = cls._create(folder)
-        with store.transaction():
-            store._create_schema()
-            store.conn.execute(
-                "INSERT INTO study (id, schema_version, kind, created, package_version, study_seed, seed_scheme, "
-                "subjects, practice, timeout, params_toml, param_hash, layout, layout_hash, rates_json, trial_fn) "
-                "VALUES (1, ?, 'simulated', ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (SCHEMA_VERSION, now_utc(), config.package_version, config.seed, config.seed_scheme, config.subjects,
-                 int(config.practice), config.timeout, config.params_toml, config.param_hash, config.layout,
-                 config.layout_hash, config.rates_json, config.trial_fn))
-            design = config.design
-            for subject in range(design.subjects):
-                store.conn.execute("INSERT INTO subjects (subject, label, latin_row, source) VALUES (?, ?, ?, ?)",
-                                   (subject, f"S{subject:03d}", subject % len(LATIN_SQUARE), "simulated"))
-            store.conn.executemany(
-                "INSERT INTO trials (subject, condition, position, practice, seed, status, series_file) "
-                "VALUES (?, ?, ?, ?, ?, 'pending', ?)",
-                [(t.subject, t.condition, t.position, int(t.practice), t.seed, t.series_name)
-                 for t in design.trials()])
+        db = folder / DB_FILE
+        store = cls.open(folder) if db.is_file() and not _has_no_tables(db) else cls._create(
+            folder, lambda new: cls._fill_simulated(new, config))
+        try:
+            store.check_config(config)
+        except BaseException:
+            store.close()
+            raise
         return store
+
+    @staticmethod
+    def _fill_simulated(store: StudyStore, config: StudyConfig) -> None:
+        """Schema, study row, subjects and the planned trials of a new simulated study."""
+        store._create_schema()
+        store.conn.execute(
+            "INSERT INTO study (id, schema_version, kind, created, package_version, study_seed, seed_scheme, "
+            "subjects, practice, timeout, params_toml, param_hash, layout, layout_hash, rates_json, trial_fn) "
+            "VALUES (1, ?, 'simulated', ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (SCHEMA_VERSION, now_utc(), config.package_version, config.seed, config.seed_scheme, config.subjects,
+             int(config.practice), config.timeout, config.params_toml, config.param_hash, config.layout,
+             config.layout_hash, config.rates_json, config.trial_fn))
+        design = config.design
+        for subject in range(design.subjects):
+            store.conn.execute("INSERT INTO subjects (subject, label, latin_row, source) VALUES (?, ?, ?, ?)",
+                               (subject, f"S{subject:03d}", subject % len(LATIN_SQUARE), "simulated"))
+        store.conn.executemany(
+            "INSERT INTO trials (subject, condition, position, practice, seed, status, series_file) "
+            "VALUES (?, ?, ?, ?, ?, 'pending', ?)",
+            [(t.subject, t.condition, t.position, int(t.practice), t.seed, t.series_name)
+             for t in design.trials()])
 
     @classmethod
     def create_imported(cls, folder: str | Path, package_version: str) -> StudyStore:
         """Open the folder of a study of real participants, creating it if new."""
         folder = Path(folder)
-        if (folder / DB_FILE).is_file():
-            store = cls.open(folder)
-            if store.kind != "imported":
-                store.close()
-                raise StudyFolderError(f"{folder} holds a simulated study; import real participants into a folder "
-                                       "of their own")
-            return store
-        store = cls._create(folder)
-        with store.transaction():
+        db = folder / DB_FILE
+
+        def fill(store: StudyStore) -> None:
             store._create_schema()
             store.conn.execute("INSERT INTO study (id, schema_version, kind, created, package_version) "
                                "VALUES (1, ?, 'imported', ?, ?)", (SCHEMA_VERSION, now_utc(), package_version))
+
+        store = cls.open(folder) if db.is_file() and not _has_no_tables(db) else cls._create(folder, fill)
+        if store.kind != "imported":
+            store.close()
+            raise StudyFolderError(f"{folder} holds a simulated study; import real participants into a folder "
+                                   "of their own")
         return store
 
     def _create_schema(self) -> None:
@@ -415,6 +489,8 @@ class StudyStore:
         for part in self.trials_dir.glob("*.part"):
             part.unlink(missing_ok=True)
             removed_parts += 1
+        for stray in self.folder.glob(f".{DB_FILE}.*{CREATING_SUFFIX}*"):  # interrupted creations
+            stray.unlink(missing_ok=True)
         rows = self.conn.execute("SELECT id, status, series_file FROM trials WHERE series_file IS NOT NULL").fetchall()
         lost = []
         for row in rows:
@@ -422,7 +498,8 @@ class StudyStore:
             if row["status"] != "done" and path.exists():
                 path.unlink()
                 removed_orphans += 1
-            elif row["status"] == "done" and not path.exists():
+            elif row["status"] == "done" and not _series_reads(path):
+                path.unlink(missing_ok=True)
                 lost.append(row["id"])
         if lost:
             with self.transaction():
