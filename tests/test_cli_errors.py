@@ -49,3 +49,45 @@ def test_teleop_watchdog_help_names_the_real_default(capsys) -> None:
         main(["teleop", "--help"])
     out = " ".join(capsys.readouterr().out.split())
     assert f"default {DEFAULT_WATCHDOG_TIMEOUT:g}, at most {MAX_WATCHDOG_TIMEOUT:g}" in out
+
+
+@pytest.mark.parametrize("extra", [["--condition", "XYZ"], ["--timeout", "inf"], ["--timeout", "0"],
+                                   ["--params", "missing.toml"]])
+def test_trial_argument_errors_leave_no_folder(capsys, tmp_path: Path, extra: list[str]) -> None:
+    one_line_error(capsys, ["trial", "--out", str(tmp_path / "t"), *extra])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_trial_out_must_be_a_writable_folder(capsys, tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert "not a folder" in one_line_error(capsys, ["trial", "--out", str(blocker), "--timeout", "0.05"])
+    assert "cannot write" in one_line_error(capsys, ["trial", "--out", str(blocker / "sub"), "--timeout", "0.05"])
+    assert blocker.read_text() == "x"
+
+
+def test_a_failed_rerun_leaves_the_previous_outputs_whole(capsys, tmp_path: Path, monkeypatch) -> None:
+    import hsc.trial
+
+    out = tmp_path / "t"
+    assert main(["trial", "--out", str(out), "--timeout", "0.05"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert "metrics.json" in before
+
+    def broken(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(hsc.trial, "run_trial", broken)
+    assert "No space left" in one_line_error(capsys, ["trial", "--out", str(out), "--timeout", "0.05", "--seed", "1"])
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # not a new series beside old metrics
+    assert [p.name for p in tmp_path.iterdir()] == ["t"]  # no temporary folder left
+    monkeypatch.undo()
+    assert main(["trial", "--out", str(out), "--timeout", "0.05", "--seed", "1"]) == 0  # a good rerun replaces it
+    assert [p.name for p in tmp_path.iterdir()] == ["t"]
+    assert json_seed(out) == 1
+
+
+def json_seed(out: Path) -> int:
+    import json
+
+    return int(json.loads((out / "metrics.json").read_text())["seed"])

@@ -52,8 +52,12 @@ def _cmd_cost(args: argparse.Namespace) -> int:
 
 
 def _cmd_trial(args: argparse.Namespace) -> int:
+    import math
+    import shutil
+    import tempfile
     from pathlib import Path
 
+    from hsc.conditions import Condition
     from hsc.trial import run_trial
     from hsc.trial_io import (
         MCAP_FOLDER,
@@ -67,34 +71,64 @@ def _cmd_trial(args: argparse.Namespace) -> int:
         write_series,
     )
 
+    # everything that can be refused is checked before any folder is made
+    Condition.parse(args.condition)
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        print(f"hsc trial: error: --timeout must be a finite number of seconds > 0, got {args.timeout}",
+              file=sys.stderr)
+        return 2
     params = SystemParams.load(args.params) if args.params else None
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    recorder = None
-    if args.video:
-        recorder = VideoRecorder()
-        if not recorder.available:
-            print(f"hsc: no video: {recorder.reason}", file=sys.stderr)
-            recorder = None
-    result = run_trial(args.condition, subject=args.subject, seed=args.seed, params=params,
-                       timeout=args.timeout, frame_callback=recorder)
-    write_series(result.series, out, result.file_metadata())
-    m = result.metrics
-    plot_trial(result.series, out / PLOT_FILE, title=f"{m['condition']}  subject {m['subject']}  seed {m['seed']}")
-    written = [METRICS_FILE, SERIES_FILE, PLOT_FILE]
-    if recorder is not None and recorder.save(out / VIDEO_FILE) is not None:
-        written.append(VIDEO_FILE)
-    if args.mcap:
-        from hsc.mcap_log import write_mcap
+    if out.exists() and not out.is_dir():
+        print(f"hsc trial: error: --out {out} exists and is not a folder", file=sys.stderr)
+        return 2
+    try:  # the outputs go to a temporary folder beside --out, renamed into place once complete
+        out.absolute().parent.mkdir(parents=True, exist_ok=True)
+        work = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".incomplete", dir=out.absolute().parent))
+    except OSError as exc:
+        print(f"hsc trial: error: cannot write into {out.absolute().parent}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    try:
+        recorder = None
+        if args.video:
+            recorder = VideoRecorder()
+            if not recorder.available:
+                print(f"hsc: no video: {recorder.reason}", file=sys.stderr)
+                recorder = None
+        result = run_trial(args.condition, subject=args.subject, seed=args.seed, params=params,
+                           timeout=args.timeout, frame_callback=recorder)
+        write_series(result.series, work, result.file_metadata())
+        m = result.metrics
+        plot_trial(result.series, work / PLOT_FILE,
+                   title=f"{m['condition']}  subject {m['subject']}  seed {m['seed']}")
+        written = [METRICS_FILE, SERIES_FILE, PLOT_FILE]
+        if recorder is not None and recorder.save(work / VIDEO_FILE) is not None:
+            written.append(VIDEO_FILE)
+        if args.mcap:
+            from hsc.mcap_log import write_mcap
 
-        write_mcap(result.series, out / MCAP_FOLDER, result.file_metadata())
-        written.append(MCAP_FOLDER)
-    write_metrics(m, out)  # last: its presence marks a complete output folder
+            write_mcap(result.series, work / MCAP_FOLDER, result.file_metadata())
+            written.append(MCAP_FOLDER)
+        write_metrics(m, work)  # last: its presence marks a complete output folder
+        old = None
+        if out.exists():  # a used folder: set aside, replaced whole, then removed
+            old = out.absolute().parent / f".{out.name}.replaced-{work.name}"
+            out.rename(old)
+        work.rename(out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except OSError as exc:
+        shutil.rmtree(work, ignore_errors=True)
+        print(f"hsc trial: error: cannot write the outputs to {out}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
     print(f"trial {m['condition']} subject {m['subject']} seed {m['seed']}: "
           f"{'SUCCESS' if m['success'] else 'FAILED (' + str(m['reason']) + ')'}")
     for key in ("completion_time", "collisions", "path_length", "min_distance", "peak_force", "mean_force",
-                "mean_speed_b", "passive_port", "passive_with_h", "passivity_surplus", "port_surplus", "tank_withheld",
-                "duration", "wall_time"):
+                "mean_speed_b", "passivity", "passivity_surplus", "port_surplus", "tank_withheld", "duration",
+                "wall_time"):
         value = m.get(key)
         print(f"  {key:17s} {value:.4g}" if isinstance(value, float) else f"  {key:17s} {value}")
     print(f"  wrote {', '.join(written)} to {out}")
