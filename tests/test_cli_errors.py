@@ -70,7 +70,7 @@ def test_a_failed_rerun_leaves_the_previous_outputs_whole(capsys, tmp_path: Path
     import hsc.trial
 
     out = tmp_path / "t"
-    assert main(["trial", "--out", str(out), "--timeout", "0.05"]) == 0
+    assert main(["trial", "--out", str(out), "--timeout", "0.05"]) == 1  # timed out (exit 1), outputs written
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     assert "metrics.json" in before
 
@@ -82,7 +82,7 @@ def test_a_failed_rerun_leaves_the_previous_outputs_whole(capsys, tmp_path: Path
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # not a new series beside old metrics
     assert [p.name for p in tmp_path.iterdir()] == ["t"]  # no temporary folder left
     monkeypatch.undo()
-    assert main(["trial", "--out", str(out), "--timeout", "0.05", "--seed", "1"]) == 0  # a good rerun replaces it
+    assert main(["trial", "--out", str(out), "--timeout", "0.05", "--seed", "1"]) == 1  # a complete rerun replaces it
     assert [p.name for p in tmp_path.iterdir()] == ["t"]
     assert json_seed(out) == 1
 
