@@ -95,8 +95,14 @@ def _cmd_trial(args: argparse.Namespace) -> int:
             if not recorder.available:
                 print(f"hsc: no video: {recorder.reason}", file=sys.stderr)
                 recorder = None
+        objects = None
+        if args.vision != "truth":  # B's camera in the loop (docs/perception.md)
+            from hsc.devices.sim_camera import CameraTiming
+            from hsc.perception.sim import SimVision
+
+            objects = SimVision(args.vision, CameraTiming(args.camera_hz, args.camera_latency)).source
         result = run_trial(args.condition, subject=args.subject, seed=args.seed, params=params,
-                           timeout=args.timeout, frame_callback=recorder)
+                           timeout=args.timeout, frame_callback=recorder, objects=objects)
         write_series(result.series, work, result.file_metadata())
         m = result.metrics
         plot_trial(result.series, work / PLOT_FILE,
@@ -128,11 +134,20 @@ def _cmd_trial(args: argparse.Namespace) -> int:
           f"{'SUCCESS' if m['success'] else 'FAILED (' + str(m['reason']) + ')'}")
     for key in ("completion_time", "collisions", "path_length", "min_distance", "peak_force", "mean_force",
                 "mean_speed_b", "passivity", "passivity_surplus", "port_surplus", "tank_withheld", "duration",
-                "wall_time"):
+                "wall_time", *sorted(k for k in m if k.startswith("perception_"))):
         value = m.get(key)
         print(f"  {key:17s} {value:.4g}" if isinstance(value, float) else f"  {key:17s} {value}")
     print(f"  wrote {', '.join(written)} to {out}")
     return 0 if m["success"] else 1  # a failed or timed-out trial is a failure for scripts too
+
+
+def _vision_trial_fn(vision: str) -> str | None:
+    """The study's trial function for B's vision (None: the default, ground truth)."""
+    if vision == "truth":
+        return None
+    from hsc.perception.study import TRIAL_FUNCTIONS
+
+    return TRIAL_FUNCTIONS[vision]
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
@@ -279,8 +294,22 @@ def _cmd_sim_robot(args: argparse.Namespace) -> int:
     from hsc.ros2.sim_robot import main as sim_robot
 
     system, rates = _sim_system(args)
+    size = _camera_size(args.camera_size)
     return sim_robot(system, rates, duration=args.duration, exit_on_success=args.exit_on_success,  # type: ignore[arg-type]
-                     command_timeout=args.command_timeout)
+                     command_timeout=args.command_timeout, camera_hz=args.camera_hz, camera_size=size)
+
+
+def _camera_size(text: str) -> tuple[int, int]:
+    """``WxH`` [px] -> (W, H)."""
+    from hsc.errors import InvalidParameter
+
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InvalidParameter(f"--camera-size must be WIDTHxHEIGHT in pixels, got {text!r}") from None
+    if not (16 <= width <= 1920 and 16 <= height <= 1080):
+        raise InvalidParameter(f"--camera-size must be within 16x16 and 1920x1080 px, got {text!r}")
+    return width, height
 
 
 def _cmd_sim_device(args: argparse.Namespace) -> int:
@@ -312,6 +341,9 @@ def _add_ros_commands(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--params", help="parameter TOML file (default: the study's parameters, as hsc trial)")
     run.add_argument("--ros2-config", help="TOML of backend options: [arm_a], [arm_b], [device], [objects] "
                      "(topics, joint names, buttons; docs/ros2.md)")
+    run.add_argument("--vision", choices=("truth", "tag", "blob"), default="truth",
+                     help="B's target: a point (truth, default: /hsc/target_b or the plant) or B's camera with the "
+                     "AprilTag detector (tag; ROS 2: /arm_b/camera/image_raw + camera_info; blob: --robot sim only)")
     run.add_argument("--objects", choices=("topics", "layout"), default="topics",
                      help="with --robot ros2: where A's object and B's target come from: PointStamped topics (a "
                      "live system, default) or the layout's fixed positions (a fixed cell, no grasp sensor)")
@@ -342,6 +374,9 @@ def _add_ros_commands(sub: argparse._SubParsersAction) -> None:
             p.add_argument("--command-timeout", type=float, default=None,
                            help="stop an arm after this many seconds without a command (default: hold the last "
                            "command, as a forward controller does)")
+            p.add_argument("--camera-hz", type=float, default=0.0,
+                           help="publish B's rendered camera image at this rate [Hz] (default 0: no images)")
+            p.add_argument("--camera-size", default="320x240", help="camera image size WxH [px] (default 320x240)")
             p.set_defaults(func=_cmd_sim_robot)
         else:
             p.add_argument("--condition", default="SHR", help="the condition the participant is told (default SHR)")
@@ -378,6 +413,12 @@ def build_parser() -> argparse.ArgumentParser:
     trial.add_argument("--video", action="store_true", help="also write an MP4 (needs an OpenGL backend)")
     trial.add_argument("--mcap", action="store_true",
                        help="also write the series as a rosbag2/MCAP log with ROS 2 message types (extra [mcap])")
+    trial.add_argument("--vision", choices=("truth", "ideal", "tag", "blob"), default="truth",
+                       help="B's target: the plant's truth (default), or B's rendered camera with the AprilTag or "
+                            "colour-blob detector ('ideal': the camera source without images; docs/perception.md)")
+    trial.add_argument("--camera-hz", type=float, default=25.0, help="camera frame rate with --vision [Hz] (25)")
+    trial.add_argument("--camera-latency", type=float, default=0.04,
+                       help="camera latency with --vision, capture to usable result [s] (0.04)")
     trial.set_defaults(func=_cmd_trial)
     study = sub.add_parser("study", help="run or resume a virtual user study (sec. IV); `hsc study import DIR CSV` "
                            "adds real participants", description="Run N simulated subjects through the eight "

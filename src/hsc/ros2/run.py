@@ -33,7 +33,8 @@ __all__ = ["ROBOTS", "DEVICES", "run"]
 
 ROBOTS = ("sim", "ros2")
 DEVICES = ("sim", "ros2", "forcedimension", "spacemouse")
-_SECTIONS = {"arm_a": "Ros2Robot", "arm_b": "Ros2Robot", "device": "Ros2Device", "objects": "Ros2Objects"}
+_SECTIONS = {"arm_a": "Ros2Robot", "arm_b": "Ros2Robot", "device": "Ros2Device", "objects": "Ros2Objects",
+             "camera": "Ros2Camera"}
 
 
 def load_ros2_config(path: str | None) -> dict[str, dict[str, Any]]:
@@ -139,6 +140,10 @@ def _run(args: Any) -> int:
             participant = _participant(system, cond, controller, rates, args) if args.device == "sim" else None
             cell = SimulatedCell(system, rates, profile, participant, realtime=True)
             robot_a, robot_b, objects = cell.robot_a, cell.robot_b, cell.objects
+            if getattr(args, "vision", "truth") != "truth":  # B's rendered camera (docs/perception.md)
+                from hsc.perception.sim import SimVision
+
+                objects = SimVision(args.vision).source(cell)
             if args.device == "sim":
                 device = cell.device
                 after_tick = cell.advance
@@ -160,6 +165,11 @@ def _run(args: Any) -> int:
                 if system.layout is None:
                     raise InvalidParameter("--objects layout needs a scene layout (--layout)")
                 objects = LayoutObjects(system.layout)
+            elif getattr(args, "vision", "truth") == "tag":
+                objects = _camera_objects(system, robot_b, node, wait, ros_options)
+            elif getattr(args, "vision", "truth") != "truth":
+                raise InvalidParameter(f"--vision {args.vision} with --robot ros2: use tag (a real camera's images) "
+                                       "or truth (points on /hsc/target_b)")
             else:
                 objects = _backend(Ros2Objects, "objects", {**wait, **ros_options.get("objects", {})}, node=node)
         if args.device == "ros2":
@@ -220,6 +230,44 @@ def _run(args: Any) -> int:
         print(f"hsc run: stopped ({report.reason}) after {report.ticks} ticks ({late}, {loop.device_losses} ticks "
               "without the device); both arms sent zero velocity", flush=True)
         return 0
+
+
+def _camera_objects(system: Any, robot_b: Any, node: Any, wait: dict[str, Any], ros_options: dict[str, Any]) -> Any:
+    """B's camera over ROS 2 (hsc.devices.ros2_camera): the layout's tag on B's target unless the
+    [camera] section of --ros2-config gives tag_id, tag_size [m], point_in_tag [m] and family; a
+    calibration file there (``calibration = "camera.yaml"``) wins over the camera_info topic;
+    ``hand_eye_xyz``/``hand_eye_rpy`` give T_flange_camera (default: the URDF's)."""
+    from hsc.devices.ros2_camera import Ros2Camera
+    from hsc.devices.ros2_objects import Ros2Objects
+    from hsc.perception.calibration import load_camera_info, pose_from_xyz_rpy
+    from hsc.perception.detectors import TagDetector
+    from hsc.perception.handeye import CameraMount
+    from hsc.perception.sim import scene_tag_detector
+
+    options = dict(ros_options.get("camera", {}))
+    tag_keys = ("tag_id", "tag_size", "point_in_tag", "family")
+    if any(k in options for k in tag_keys):
+        missing = [k for k in ("tag_id", "tag_size") if k not in options]
+        if missing:
+            raise InvalidParameter(f"--ros2-config [camera] needs {' and '.join(missing)} with a tag of its own")
+        detector = TagDetector(options.pop("tag_id"), options.pop("tag_size"), options.pop("point_in_tag", (0, 0, 0)),
+                               family=options.pop("family", "apriltag_36h11"))
+    else:
+        detector = scene_tag_detector(system.layout)
+    calibration = load_camera_info(options.pop("calibration")) if "calibration" in options else None
+    T_flange_camera = None
+    if "hand_eye_xyz" in options or "hand_eye_rpy" in options:
+        T_flange_camera = pose_from_xyz_rpy(options.pop("hand_eye_xyz", [0, 0, 0]),
+                                            options.pop("hand_eye_rpy", [0, 0, 0]), "hand-eye")
+    mount = CameraMount(system.arm_b, T_flange_camera)
+    inner = _backend(Ros2Objects, "objects", {**wait, "target_topic": None, **ros_options.get("objects", {})},
+                     node=node)
+
+    def camera_pose() -> Any:
+        return mount.camera_pose(robot_b.read().position)
+
+    return _backend(Ros2Camera, "camera", {**wait, **options}, detector, inner, node=node, calibration=calibration,
+                    camera_pose=camera_pose)
 
 
 def _participant(system: Any, cond: Any, controller: Any, rates: Any, args: Any) -> Any:

@@ -23,6 +23,12 @@ control period (``--control-hz``, default 100 Hz, on a fixed grid of the monoton
    end, ``/sim/status`` (``std_msgs/String``, JSON: t, success, cube_in_gripper, cube_clearance
    [m], collisions, commands, rejected).
 
+With ``camera_hz`` > 0 (``--camera-hz``), B's vision sensor is rendered every 1/camera_hz s of plant
+time at ``--camera-size`` (default 320x240) and published as ``sensor_msgs/Image`` (rgb8) on
+``/arm_b/camera/image_raw`` with its distortion-free ``sensor_msgs/CameraInfo`` on
+``/arm_b/camera/camera_info`` (frame ``camera_optical``), so ``hsc run --vision tag`` can servo B on
+what the camera sees (docs/perception.md).
+
 Success is the trial's: the cube in both fingers with its bottom ``LIFT_SUCCESS_HEIGHT`` above the
 belt. It is printed once (``hsc sim-robot: SUCCESS: cube lifted at t=... s``) and reported in
 ``/sim/status``; ``--exit-on-success`` then ends the node (exit 0). A command of the wrong length
@@ -101,7 +107,8 @@ class SimRobotNode:
 
     def __init__(self, system: DualArmSystem, rates: SimRates | None = None, *, node_name: str = "hsc_sim_robot",
                  arms: tuple[str, str] = ("arm_a", "arm_b"), command_timeout: float | None = None,
-                 node: RosNode | None = None) -> None:
+                 node: RosNode | None = None, camera_hz: float = 0.0,
+                 camera_size: tuple[int, int] = (320, 240)) -> None:
         if command_timeout is not None and not (math.isfinite(command_timeout) and command_timeout > 0):
             raise InvalidParameter(f"--command-timeout must be a number > 0 [s], got {command_timeout!r}")
         self.system = system
@@ -143,6 +150,11 @@ class SimRobotNode:
             "opening": n.create_publisher(Float64, "/sim/gripper_opening", qos),
             "status": n.create_publisher(String, "/sim/status", qos),
         }
+        self.camera: Any = None
+        if camera_hz:
+            from hsc.ros2.camera_publisher import CameraPublisher
+
+            self.camera = CameraPublisher(self.ros, self.plant, camera_hz, camera_size)
         self.success_time: float | None = None
         self.failure: str | None = None
         self.periods = 0
@@ -207,6 +219,8 @@ class SimRobotNode:
         opening.data = float(s.gripper_opening)
         self._pubs["opening"].publish(opening)
         self.publish_status()
+        if self.camera is not None:
+            self.camera.maybe_publish(s.t, stamp)
 
     def status(self) -> dict[str, Any]:
         s = self.state
@@ -293,11 +307,11 @@ def install_stop_signals(stop: threading.Event) -> None:
 
 
 def main(system: DualArmSystem, rates: SimRates, *, duration: float | None, exit_on_success: bool,
-         command_timeout: float | None) -> int:
+         command_timeout: float | None, camera_hz: float = 0.0, camera_size: tuple[int, int] = (320, 240)) -> int:
     """The body of ``hsc sim-robot`` (the CLI builds the system)."""
     stop = threading.Event()
     install_stop_signals(stop)
-    node = SimRobotNode(system, rates, command_timeout=command_timeout)
+    node = SimRobotNode(system, rates, command_timeout=command_timeout, camera_hz=camera_hz, camera_size=camera_size)
     try:
         print(f"hsc sim-robot: serving the plant at {rates.control_hz:g} Hz on /{node.names[0]}/... and "
               f"/{node.names[1]}/... (Ctrl-C stops)", flush=True)

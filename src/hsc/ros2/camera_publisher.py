@@ -1,0 +1,65 @@
+"""B's rendered camera as ROS 2 topics, for ``hsc sim-robot --camera-hz`` (a stand-in for a camera
+driver): ``sensor_msgs/Image`` (rgb8, row 0 at the top) on ``/arm_b/camera/image_raw`` and its
+``sensor_msgs/CameraInfo`` (no distortion: the renderer's pinhole) on ``/arm_b/camera/camera_info``,
+both stamped with the wall time of the plant state they show, frame ``camera_optical``."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from hsc.errors import InvalidParameter
+from hsc.ros2.node import RosNode, qos_command
+
+__all__ = ["CameraPublisher"]
+
+IMAGE_TOPIC = "/arm_b/camera/image_raw"
+INFO_TOPIC = "/arm_b/camera/camera_info"
+FRAME = "camera_optical"
+
+
+class CameraPublisher:
+    """``CameraPublisher(ros, plant, rate_hz, size=(320, 240))``; call :meth:`maybe_publish` after
+    every plant step."""
+
+    def __init__(self, ros: RosNode, plant: Any, rate_hz: float, size: tuple[int, int] = (320, 240)) -> None:
+        if not (isinstance(rate_hz, int | float) and math.isfinite(rate_hz) and 0 < rate_hz <= 200):
+            raise InvalidParameter(f"--camera-hz must be in (0, 200] [Hz], got {rate_hz!r}")
+        from sensor_msgs.msg import CameraInfo, Image
+
+        from hsc.devices.sim_camera import render_calibration
+        from hsc.sim.render import renderer_available
+
+        ok, why = renderer_available()
+        if not ok:
+            raise InvalidParameter(f"--camera-hz needs offscreen rendering: {why}")
+        self.ros, self.plant = ros, plant
+        self.width, self.height = size
+        self.period = 1.0 / float(rate_hz)
+        self.calibration = render_calibration(plant.model, self.width, self.height)
+        self._Image, self._CameraInfo = Image, CameraInfo
+        self._image_pub = ros.node.create_publisher(Image, IMAGE_TOPIC, qos_command())
+        self._info_pub = ros.node.create_publisher(CameraInfo, INFO_TOPIC, qos_command())
+        self._next = -math.inf
+        self.published = 0
+
+    def maybe_publish(self, plant_time: float, stamp: float) -> bool:
+        """Render and publish when a camera period of plant time has passed; True if it did."""
+        if plant_time < self._next - 1e-9:
+            return False
+        from hsc.sim.render import render
+
+        self._next = plant_time + self.period if not math.isfinite(self._next) else \
+            max(self._next + self.period, plant_time + 1e-9)
+        image = render(self.plant, "B_camera", self.width, self.height)
+        msg = self._Image()
+        self.ros.header(msg.header, FRAME, stamp)
+        msg.height, msg.width = self.height, self.width
+        msg.encoding, msg.is_bigendian, msg.step = "rgb8", 0, 3 * self.width
+        msg.data = image.tobytes()
+        info = self.calibration.fill_camera_info(self._CameraInfo())
+        self.ros.header(info.header, FRAME, stamp)
+        self._image_pub.publish(msg)
+        self._info_pub.publish(info)
+        self.published += 1
+        return True
