@@ -164,7 +164,7 @@ def test_ratings_enter_the_analysis_and_fig5(tmp_path):
     assert effectiveness["control"]["significant"] and effectiveness["haptics"]["significant"]
     assert "effectiveness" in result["shapiro"] and "effectiveness" in result["descriptives"]
     written = fig5(result, tmp_path)
-    assert sorted(p.name for p in written) == ["fig5.png", "fig5.svg"]
+    assert sorted(p.name for p in written) == ["fig5.pdf", "fig5.png", "fig5.svg"]
     assert "(d) perceived effectiveness" in (tmp_path / "fig5.svg").read_text()
     report = render_report(result, [p.name for p in written])
     assert "### perceived effectiveness" in report and "F(1, 7)" in report

@@ -131,35 +131,86 @@ def read_series(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
+def _spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """[start, end) times of the runs where ``mask`` is true (end: the next tick)."""
+    mask = np.asarray(mask, dtype=bool)
+    if not mask.any():
+        return []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    return [(float(t[i]), float(t[j - 1]) + dt) for i, j in zip(edges[::2], edges[1::2], strict=True)]
+
+
 def plot_trial(series: Mapping[str, np.ndarray], path: Path, title: str = "") -> Path:
-    """Two panels like the paper's Fig. 6: d_min and H on top, |f_m| and |v_B| below."""
-    import matplotlib
+    """Fig. 6-like plot of one trial: d_min and H on top, |f_m| and |v_B| below, with the near
+    phase, the clutch, the closed gripper and the A-B collisions shaded or marked and the
+    operator's task phases named along the top. Writes ``path`` (PNG, 300 dpi) and the same stem
+    as PDF and SVG (real text; hsc.plot_style); returns ``path``."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    from matplotlib.ticker import LogLocator
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from hsc.plot_style import save_figure, style
 
-    t = np.asarray(series["t"])
+    plt = style()
+    t = np.asarray(series["t"], dtype=float)
     f_norm = np.linalg.norm(np.asarray(series["f_m"])[:, :3], axis=1)
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, constrained_layout=True)
-    top.plot(t, series["d_min"], color="tab:blue", label="d_min [m]")
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.0, 4.4), sharex=True, constrained_layout=True)
+    shading = []
+    if "mode" in series:
+        near = np.asarray(series["mode"]).astype(str) == "near"
+        for ax in (top, bottom):
+            for a, b in _spans(t, near):
+                ax.axvspan(a, b, color="tab:green", alpha=0.10, lw=0)
+        shading.append(Patch(color="tab:green", alpha=0.25, label="near phase (eq 11)"))
+    if "clutch" in series:
+        for ax in (top, bottom):
+            for a, b in _spans(t, np.asarray(series["clutch"], dtype=bool)):
+                ax.axvspan(a, b, color="0.5", alpha=0.18, lw=0)
+        shading.append(Patch(color="0.5", alpha=0.35, label="clutch"))
+    if "gripper_closed" in series:
+        for a, b in _spans(t, np.asarray(series["gripper_closed"], dtype=bool)):
+            bottom.axvspan(a, b, ymin=0.0, ymax=0.04, color="tab:brown", lw=0)
+        shading.append(Patch(color="tab:brown", label="gripper closed"))
+    if "collisions" in series:
+        hits = np.flatnonzero(np.diff(np.asarray(series["collisions"], dtype=float)) > 0) + 1
+        for k in hits:
+            for ax in (top, bottom):
+                ax.axvline(t[k], color="tab:red", lw=0.8, ls="--")
+        if hits.size:
+            shading.append(Line2D([], [], color="tab:red", lw=0.8, ls="--", label="A-B collision"))
+    top.plot(t, series["d_min"], color="tab:blue", lw=1.0)
     top.set_ylabel("d_min [m]", color="tab:blue")
     top_h = top.twinx()
-    top_h.plot(t, series["H"], color="tab:red", label="H [J]")
+    h = np.maximum(np.asarray(series["H"], dtype=float), 1e-6)
+    top_h.plot(t, h, color="tab:red", lw=1.0)
+    top_h.set_yscale("log")
+    top_h.yaxis.set_major_locator(LogLocator(base=10.0, numticks=8))
     top_h.set_ylabel("H [J]", color="tab:red")
-    top_h.set_yscale("symlog", linthresh=1e-3)
-    bottom.plot(t, f_norm, color="tab:green")
+    top_h.spines["right"].set_visible(True)
+    bottom.plot(t, f_norm, color="tab:green", lw=1.0)
     bottom.set_ylabel("|f_m| [N]", color="tab:green")
     bottom_v = bottom.twinx()
-    bottom_v.plot(t, series["speed_b"], color="tab:purple")
+    bottom_v.plot(t, series["speed_b"], color="tab:purple", lw=1.0)
     bottom_v.set_ylabel("|v_B| [m/s]", color="tab:purple")
+    bottom_v.spines["right"].set_visible(True)
     bottom.set_xlabel("t [s]")
+    if "phase" in series:
+        phases = np.asarray(series["phase"]).astype(str)
+        starts = [0, *(np.flatnonzero(phases[1:] != phases[:-1]) + 1).tolist()]
+        for k in starts:
+            top.axvline(t[k], color="0.3", lw=0.4, ls=":")
+            top.annotate(phases[k], (t[k], 1.0), xycoords=("data", "axes fraction"), xytext=(2, 2),
+                         textcoords="offset points", fontsize=6, rotation=90, va="bottom", ha="left")
+    for ax in (top, bottom):
+        ax.grid(alpha=0.25)
+    if shading:
+        bottom.legend(handles=shading, loc="upper right", ncol=len(shading), frameon=False, fontsize=6)
     if title:
-        top.set_title(title)
+        fig.suptitle(title, fontsize=8)
     path = Path(path)
-    tmp = path.with_name(path.stem + ".part" + path.suffix)
-    fig.savefig(tmp, dpi=110)
+    save_figure(fig, path.with_suffix(""), formats=("png", "pdf", "svg"))
     plt.close(fig)
-    os.replace(tmp, path)
     return path
 
 

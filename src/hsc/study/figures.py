@@ -1,64 +1,115 @@
-"""Figures like the paper's Fig. 5: mean and 95 % confidence interval per condition of
-(a) collisions, (b) completion time, (c) linear motion and (d) perceived effectiveness (when
-ratings exist), written as PNG and SVG with matplotlib's Agg backend."""
+"""Figures like the paper's Fig. 5: per condition, the mean with its 95 % confidence interval and
+every subject's value, of (a) collisions, (b) completion time, (c) linear motion and (d)
+perceived effectiveness (when ratings exist), with the ANOVA's significant effects marked.
+
+Written as vector PDF and SVG with real text (fonts embedded as TrueType, text kept as text) and
+a 300 dpi PNG, through matplotlib's Agg backend (hsc.plot_style). Intervals: the Student-t
+interval of the mean for continuous metrics (as stats.json); for counts (collisions) a
+percentile bootstrap of the mean over subjects (10,000 resamples, fixed seed), which cannot
+leave the range of the data and so never goes below zero. Only panels with data are drawn.
+"""
 
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from hsc.plot_style import save_figure, style
 from hsc.study.stats import METRIC_LABELS
 
 FIG5_METRICS: tuple[str, ...] = ("collisions", "completion_time", "path_length", "effectiveness")
 FIG5_STEM = "fig5"
+COUNT_METRICS = frozenset({"collisions"})
+BOOTSTRAP_RESAMPLES = 10_000
+BOOTSTRAP_SEED = 5
 
 
-def _save(fig: Any, path: Path) -> Path:
-    tmp = path.with_name(path.stem + ".part" + path.suffix)
-    fig.savefig(tmp, dpi=120)
-    os.replace(tmp, path)
-    return path
+def bootstrap_ci(values: np.ndarray, confidence: float = 0.95, resamples: int = BOOTSTRAP_RESAMPLES,
+                 seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean of ``values`` (1-D); (nan, nan) without data."""
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    means = values[rng.integers(0, values.size, size=(resamples, values.size))].mean(axis=1)
+    tail = 50.0 * (1.0 - confidence)
+    return float(np.percentile(means, tail)), float(np.percentile(means, 100.0 - tail))
 
 
-def fig5(stats: dict[str, Any], folder: str | Path, stem: str = FIG5_STEM) -> list[Path]:
-    """Draw the Fig. 5 panels present in ``stats["descriptives"]``; returns the written files."""
-    import matplotlib
+def _significance(stats: dict[str, Any], metric: str) -> str:
+    """The effects with p < alpha, e.g. "control ***, arm B *", or "" (none or no ANOVA)."""
+    marks = []
+    for row in stats.get("anova", {}).get(metric, {}).get("effects", []):
+        p = row.get("p")
+        if p is None or not row.get("significant"):
+            continue
+        stars = "***" if p < 0.001 else "**" if p < 0.01 else "*"
+        marks.append(f"{row.get('label', row.get('effect'))} {stars}")
+    return ", ".join(marks)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
+def _subject_values(frame: Any, metric: str, condition: str) -> np.ndarray:
+    if frame is None or metric not in frame:
+        return np.zeros(0)
+    rows = frame.loc[frame["condition"] == condition, metric]
+    return rows.dropna().to_numpy(dtype=float)
+
+
+def fig5(stats: dict[str, Any], folder: str | Path, stem: str = FIG5_STEM, frame: Any = None) -> list[Path]:
+    """Draw the Fig. 5 panels present in ``stats["descriptives"]`` (per-subject points from ``frame``,
+    :func:`hsc.study.stats.study_frame`); returns the written files (PDF, SVG, PNG)."""
+    plt = style()
     descriptives = stats.get("descriptives", {})
     metrics = [m for m in FIG5_METRICS if any(r["mean"] is not None for r in descriptives.get(m, []))]
     if not metrics:
         return []
     ncols = 2 if len(metrics) > 1 else 1
     nrows = math.ceil(len(metrics) / ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(5.2 * ncols, 3.6 * nrows), squeeze=False,
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.4 * ncols, 2.7 * nrows), squeeze=False,
                              constrained_layout=True)
+    rng = np.random.default_rng(0)  # jitter of the subject points only
     for k, (ax, metric) in enumerate(zip(axes.flat, metrics, strict=False)):
         rows = descriptives[metric]
         names = [r["condition"] for r in rows]
-        means = [r["mean"] if r["mean"] is not None else math.nan for r in rows]
-        low = [m - r["ci_low"] if r["ci_low"] is not None else 0.0 for m, r in zip(means, rows, strict=True)]
-        high = [r["ci_high"] - m if r["ci_high"] is not None else 0.0 for m, r in zip(means, rows, strict=True)]
+        means = np.array([r["mean"] if r["mean"] is not None else math.nan for r in rows], dtype=float)
+        lows, highs = [], []
+        for name, row, mean in zip(names, rows, means, strict=True):
+            if metric in COUNT_METRICS and frame is not None:
+                lo, hi = bootstrap_ci(_subject_values(frame, metric, name))
+            else:
+                lo = row["ci_low"] if row["ci_low"] is not None else mean
+                hi = row["ci_high"] if row["ci_high"] is not None else mean
+            lows.append(mean - lo)
+            highs.append(hi - mean)
+        x = np.arange(len(names))
         colors = ["tab:blue" if name.startswith("S") else "tab:orange" for name in names]
-        hatches = ["//" if "H" in name else "" for name in names]
-        bars = ax.bar(range(len(names)), means, color=colors, alpha=0.75, edgecolor="black", linewidth=0.6)
-        for bar, hatch in zip(bars, hatches, strict=True):
-            bar.set_hatch(hatch)
-        ax.errorbar(range(len(names)), means, yerr=[low, high], fmt="none", ecolor="black", capsize=4, lw=1)
-        ax.set_xticks(range(len(names)), names)
+        bars = ax.bar(x, means, color=colors, alpha=0.55, edgecolor="black", linewidth=0.5, width=0.7)
+        for bar, name in zip(bars, names, strict=True):
+            bar.set_hatch("///" if "H" in name else "")
+        ax.errorbar(x, means, yerr=[np.nan_to_num(lows), np.nan_to_num(highs)], fmt="none", ecolor="black",
+                    capsize=3, lw=0.9)
+        for i, name in enumerate(names):
+            values = _subject_values(frame, metric, name)
+            if values.size:
+                ax.scatter(i + rng.uniform(-0.22, 0.22, values.size), values, s=7, color="black", alpha=0.55,
+                           linewidths=0, zorder=3)
+        ax.set_xticks(x, names)
         ax.set_ylabel(METRIC_LABELS.get(metric, metric))
-        ax.set_title(f"({chr(ord('a') + k)}) {METRIC_LABELS.get(metric, metric).split(' [')[0]}", fontsize=10)
+        if metric in COUNT_METRICS:
+            ax.set_ylim(bottom=0.0)
+        title = f"({chr(ord('a') + k)}) {METRIC_LABELS.get(metric, metric).split(' [')[0]}"
+        marks = _significance(stats, metric)
+        ax.set_title(title + (f"\n{marks}" if marks else ""), fontsize=8)
         ax.grid(axis="y", alpha=0.3)
     for ax in list(axes.flat)[len(metrics):]:
-        ax.set_visible(False)
+        fig.delaxes(ax)
     n = stats.get("n_subjects", "?")
-    fig.suptitle(f"Mean and 95% confidence interval per condition (N = {n}); blue: shared control, "
-                 "orange: teleoperation, hatched: haptic cues", fontsize=9)
-    folder = Path(folder)
-    written = [_save(fig, folder / f"{stem}.png"), _save(fig, folder / f"{stem}.svg")]
+    fig.suptitle(f"Mean, 95 % CI and subjects (N = {n}); blue: shared control, orange: teleoperation, "
+                 "hatched: haptic cues; * p < .05, ** p < .01, *** p < .001 (RM-ANOVA)", fontsize=7)
+    written = save_figure(fig, Path(folder) / stem)
     plt.close(fig)
     return written

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from hsc.study.figures import fig5
-from hsc.study.stats import FACTOR_LABELS, LEVELS, METRIC_LABELS, analyze_store, significance_mark
+from hsc.study.stats import FACTOR_LABELS, LEVELS, METRIC_LABELS, analyze_store, significance_mark, study_frame
 from hsc.study.store import StudyStore
 
 REPORT_FILE = "report.md"
@@ -175,12 +175,13 @@ def render_report(stats: dict[str, Any], figures: list[str]) -> str:
     if figures:
         out += ["## Figures", ""]
         out += [f"![Fig. 5]({name})" for name in figures if name.endswith(".png")]
-        out += ["", "Also as SVG: " + ", ".join(f"`{n}`" for n in figures if n.endswith(".svg")), ""]
+        out += ["", "Also as vector files: " + ", ".join(f"`{n}`" for n in figures if n.endswith((".pdf", ".svg"))),
+                ""]
     return "\n".join(out).rstrip() + "\n"
 
 
 def analyze_folder(folder: str | Path, out: str | Path | None = None, failed_time: str = "duration") -> dict[str, Path]:
-    """Compute the statistics of a study folder and write report.md, stats.json, fig5.png/svg
+    """Compute the statistics of a study folder and write report.md, stats.json, fig5.pdf/svg/png
     (into ``out``, default the study folder). ``failed_time``: see :func:`hsc.study.stats.study_frame`.
     Returns the written paths by kind."""
     folder = Path(folder)
@@ -189,7 +190,8 @@ def analyze_folder(folder: str | Path, out: str | Path | None = None, failed_tim
     with StudyStore.open(folder) as store:
         stats = analyze_store(store, failed_time=failed_time)
         stats["study"]["runs"] = store.runs()
-    figures = fig5(stats, target)
+        frame = study_frame(store.trials(), store.ratings(), failed_time=failed_time)
+    figures = fig5(stats, target, frame=frame)
     written = {"stats": _atomic_text(target / STATS_FILE, json.dumps(_json_ready(stats), indent=2) + "\n")}
     written["report"] = _atomic_text(target / REPORT_FILE, render_report(stats, [p.name for p in figures]))
     for path in figures:
