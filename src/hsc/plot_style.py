@@ -14,7 +14,7 @@ from typing import Any
 
 PNG_DPI = 300
 FORMATS = ("pdf", "svg", "png")
-RC = {
+RC: dict[str, Any] = {
     "pdf.fonttype": 42,
     "ps.fonttype": 42,
     "svg.fonttype": "none",
@@ -37,7 +37,7 @@ def style() -> Any:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    plt.rcParams.update(RC)
+    plt.rcParams.update(RC)  # type: ignore[arg-type]
     return plt
 
 

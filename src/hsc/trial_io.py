@@ -156,7 +156,7 @@ def plot_trial(series: Mapping[str, np.ndarray], path: Path, title: str = "") ->
     t = np.asarray(series["t"], dtype=float)
     f_norm = np.linalg.norm(np.asarray(series["f_m"])[:, :3], axis=1)
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.0, 4.4), sharex=True, constrained_layout=True)
-    shading = []
+    shading: list[Any] = []  # legend handles
     if "mode" in series:
         near = np.asarray(series["mode"]).astype(str) == "near"
         for ax in (top, bottom):
@@ -197,10 +197,10 @@ def plot_trial(series: Mapping[str, np.ndarray], path: Path, title: str = "") ->
     bottom.set_xlabel("t [s]")
     if "phase" in series:
         phases = np.asarray(series["phase"]).astype(str)
-        starts = [0, *(np.flatnonzero(phases[1:] != phases[:-1]) + 1).tolist()]
-        for k in starts:
-            top.axvline(t[k], color="0.3", lw=0.4, ls=":")
-            top.annotate(phases[k], (t[k], 1.0), xycoords=("data", "axes fraction"), xytext=(2, 2),
+        starts: list[int] = [0, *(np.flatnonzero(phases[1:] != phases[:-1]) + 1).tolist()]
+        for start in starts:
+            top.axvline(t[start], color="0.3", lw=0.4, ls=":")
+            top.annotate(phases[start], (t[start], 1.0), xycoords=("data", "axes fraction"), xytext=(2, 2),
                          textcoords="offset points", fontsize=6, rotation=90, va="bottom", ha="left")
     for ax in (top, bottom):
         ax.grid(alpha=0.25)
