@@ -206,6 +206,14 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compile(args: argparse.Namespace) -> int:
+    from hsc.precompile import compile_all
+
+    for part, seconds in compile_all().items():
+        print(f"  compiled the {part} kernels in {seconds:.1f} s")
+    return 0
+
+
 def _cmd_export(args: argparse.Namespace) -> int:
     from hsc.study.export import export_study
 
@@ -462,6 +470,9 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--ticks", action="store_true", help="also write every trial's time series, one row per tick")
     export.add_argument("--practice", action="store_true", help="include the practice trials")
     export.set_defaults(func=_cmd_export)
+    compile_ = sub.add_parser("compile", help="compile the numerical kernels into their disk cache (once, after "
+                              "installing; make does it)")
+    compile_.set_defaults(func=_cmd_compile)
     teleop = sub.add_parser("teleop", help="drive arm A yourself in a browser (local web app, docs/teleop.md)")
     teleop.add_argument("--condition", default="SHR", help="SHR, SH, SR, S, THR, TH, TR or T (default SHR)")
     teleop.add_argument("--port", type=_port, default=8080,
@@ -506,6 +517,7 @@ EXAMPLES: dict[str | None, tuple[str, ...]] = {
             "hsc run --robot ros2 --device forcedimension --condition SHR"),
     "sim-robot": ("hsc sim-robot --duration 60",),
     "sim-device": ("hsc sim-device --condition SHR --duration 60",),
+    "compile": ("hsc compile",),
 }
 # options that take a comma-separated vector, which may start with a minus sign
 VECTOR_OPTIONS = ("--q-a", "--q-b")
