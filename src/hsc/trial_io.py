@@ -1,5 +1,5 @@
 """Writing a trial's outputs: metrics.json, the time series as Parquet, a Fig. 6-like plot and
-an optional MP4 (format of every file in docs/trial-outputs.md).
+an optional MP4 and an MCAP log (format of every file in docs/outputs.md).
 
 Files are written to a temporary name and renamed into place, so a reader never sees a
 half-written file.
