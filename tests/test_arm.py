@@ -125,7 +125,7 @@ def test_malformed_urdfs_raise_model_error(tmp_path: Path) -> None:
     with pytest.raises(hsc.ModelError, match="continuous"):
         hsc.Arm.from_urdf(_write(tmp_path, continuous), tool_frame="camera_optical")
     bad_box = (ROBOTS_DIR / "viper650.urdf").read_text().replace('size="0.07 0.06 0.08"', 'size="0.07 -1 0.08"')
-    with pytest.raises(hsc.ModelError, match="box size"):
+    with pytest.raises(hsc.ModelError, match="size 1 must be positive"):
         hsc.Arm.from_urdf(_write(tmp_path, bad_box), tool_frame="camera_optical")
 
 

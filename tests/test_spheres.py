@@ -74,15 +74,3 @@ def test_round_trip_and_malformed_files(tmp_path):
     path.write_text("[[sphere]]\nlink = 'no_such_link'\ncentre = [0, 0, 0]\nradius = 0.1\n")
     with pytest.raises(hsc.ModelError, match="no_such_link"):
         hsc.Arm.from_urdf(ROBOTS_DIR / "viper650.urdf", tool_frame="camera_optical", spheres=path)
-
-
-def test_mesh_on_a_leaf_link_gets_a_sphere():
-    urdf = """<robot name="m">
-    <link name="a"><collision><geometry><box size="0.1 0.1 0.3"/></geometry></collision></link>
-    <link name="tool"><collision><origin xyz="0 0 0.05"/>
-      <geometry><mesh filename="t.stl"/></geometry></collision></link>
-    <joint name="j" type="revolute"><parent link="a"/><child link="tool"/><origin xyz="0 0 0.3"/>
-    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"""
-    model = spheres_from_urdf(urdf, default_radius=0.04).model
-    tool = [ls for ls in model.links if ls.link == "tool"][0]
-    assert np.allclose(tool.centres, [[0, 0, 0.05]]) and np.allclose(tool.radii, [0.04])

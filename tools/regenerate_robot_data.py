@@ -12,7 +12,7 @@ from hsc.spheres import spheres_from_urdf
 
 def main() -> None:
     for path in viper.write_all(ROBOTS_DIR):
-        generated = spheres_from_urdf(path.read_text())
+        generated = spheres_from_urdf(path)
         out = path.with_name(path.stem + "_spheres.toml")
         generated.model.save(out)
         print(f"{path.name}: {generated.model.count} spheres -> {out.name}")

@@ -8,8 +8,8 @@ velocity of the tool origin first and the angular velocity second, both in world
 
 from __future__ import annotations
 
+import logging
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,7 +18,13 @@ import pinocchio as pin
 
 from hsc import _kernels
 from hsc.errors import InvalidConfiguration, ModelError
+from hsc.extras import install_hint, missing_modules
+from hsc.sphere_fit import LinkCoverage, coverage
 from hsc.spheres import SphereModel, spheres_from_urdf
+from hsc.urdf_model import UrdfModel
+
+log = logging.getLogger(__name__)
+COVERAGE_TOLERANCE = 0.005  # [m] a link with a sampled surface point further outside its spheres is warned about
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,6 +71,8 @@ class Arm:
         self.flange_frame = flange_frame
         self._flange_id = self._frame_id(flange_frame) if flange_frame else None
         self.sphere_model = spheres
+        self.urdf: UrdfModel | None = None
+        self.sphere_coverage: dict[str, LinkCoverage] = {}
         self._attach_spheres(spheres, environment_exclude_links)
 
     # --- construction ---------------------------------------------------------------------
@@ -74,6 +82,7 @@ class Arm:
                   spheres: SphereModel | str | Path | None = None, name: str | None = None,
                   flange_frame: str | None = None, locked_joints: dict[str, float] | None = None,
                   sphere_spacing: float = 1.0, default_link_radius: float = 0.05,
+                  sphere_resolution: float = 0.03, coverage_tolerance: float = COVERAGE_TOLERANCE,
                   environment_exclude_links: tuple[str, ...] = ()) -> Arm:
         """Load any serial arm from a URDF file.
 
@@ -86,24 +95,19 @@ class Arm:
             name: label of the arm (default: the URDF robot name).
             flange_frame: optional frame reported by :meth:`flange_pose`.
             locked_joints: values [rad or m] of joints off the root-to-tool chain.
-            sphere_spacing, default_link_radius: sphere-generation rule parameters.
+            sphere_spacing, default_link_radius, sphere_resolution: sphere-generation rule
+                parameters (hsc.spheres; ``sphere_resolution`` [m] for meshes).
+            coverage_tolerance: [m] after loading, each link's collision surface is sampled and a
+                link with a point further than this outside its spheres is logged as a warning
+                (``arm.sphere_coverage`` holds the figures).
             environment_exclude_links: links whose spheres are left out of the environment cost
                 (e.g. fingers that must touch what lies on the belt). Base-link spheres never
                 enter it: they cannot move.
         """
         path = Path(path)
+        urdf = UrdfModel.load(path)
         try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ModelError(f"cannot read URDF {path}: {exc}") from exc
-        try:
-            root = ET.fromstring(text)
-        except ET.ParseError as exc:
-            raise ModelError(f"malformed URDF {path}: {exc}") from exc
-        if root.tag != "robot":
-            raise ModelError(f"{path}: root element is <{root.tag}>, expected <robot>")
-        try:
-            full = pin.buildModelFromXML(text)
+            full = pin.buildModelFromXML(urdf.text)
         except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
             raise ModelError(f"Pinocchio cannot build a model from {path}: {exc}") from exc
         model = _reduce_to_tool_chain(full, tool_frame, locked_joints or {}, str(path))
@@ -113,14 +117,20 @@ class Arm:
         base_pose = _check_pose(base_pose, "base_pose")
         _place_base(model, base_pose)
         if spheres is None:
-            sphere_model = spheres_from_urdf(text, sphere_spacing, default_link_radius).model
+            sphere_model = _generated(urdf, sphere_spacing, default_link_radius, sphere_resolution)
         elif isinstance(spheres, SphereModel):
             sphere_model = spheres
         else:
             sphere_model = SphereModel.load(spheres)
-        return cls(model, tool_frame, sphere_model, name=name or root.get("name") or path.stem,
-                   T_world_base=base_pose, flange_frame=flange_frame,
-                   environment_exclude_links=tuple(environment_exclude_links))
+        arm = cls(model, tool_frame, sphere_model, name=name or urdf.name,
+                  T_world_base=base_pose, flange_frame=flange_frame,
+                  environment_exclude_links=tuple(environment_exclude_links))
+        arm.urdf = urdf
+        if missing_modules("sim"):  # the geometry reader is MuJoCo's ([sim] extra)
+            log.info("arm %s: sphere coverage not checked (needs %s)", arm.name, install_hint("sim"))
+        else:
+            arm.sphere_coverage = check_coverage(urdf, sphere_model, coverage_tolerance, arm.name)
+        return arm
 
     def _frame_id(self, frame: str) -> int:
         if not self.model.existFrame(frame):
@@ -224,6 +234,29 @@ class Arm:
         """Uniform sample inside the limits, ``margin`` (fraction of each range) away from them."""
         span = self.joint_range()
         return rng.uniform(self.q_min + margin * span, self.q_max - margin * span)
+
+
+_GENERATED: dict[tuple[str, int, float, float, float], SphereModel] = {}
+
+
+def _generated(urdf: UrdfModel, spacing: float, radius: float, resolution: float) -> SphereModel:
+    """Generated sphere model, memoised per URDF text and rule parameters (fitting meshes takes ~1 s)."""
+    key = (urdf.where, hash(urdf.text), spacing, radius, resolution)
+    if key not in _GENERATED:
+        _GENERATED[key] = spheres_from_urdf(urdf, spacing, radius, resolution).model
+    return _GENERATED[key]
+
+
+def check_coverage(urdf: UrdfModel, spheres: SphereModel, tolerance: float = COVERAGE_TOLERANCE,
+                   name: str = "") -> dict[str, LinkCoverage]:
+    """Sample every link's collision surface against its spheres; warn (logging) above ``tolerance`` [m]."""
+    report = coverage(urdf.link_shapes_cached, {ls.link: (ls.centres, ls.radii) for ls in spheres.links})
+    for link, c in report.items():
+        if c.worst_outside > tolerance:
+            log.warning("arm %s: link %s: %.0f %% of its sampled collision surface is outside its spheres, "
+                        "up to %.1f mm (tolerance %.1f mm)", name or urdf.name, link, 100 * c.outside_share,
+                        1000 * c.worst_outside, 1000 * tolerance)
+    return report
 
 
 def _check_pose(T: np.ndarray, what: str) -> np.ndarray:

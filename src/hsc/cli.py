@@ -1,5 +1,5 @@
-"""Command line: ``hsc cost`` (breakdown of H), ``hsc trial``, ``hsc study``, ``hsc analyze``, ``hsc teleop``,
-``hsc run``, ``hsc sim-robot`` and ``hsc sim-device``."""
+"""Command line: ``hsc cost`` (breakdown of H), ``hsc spheres``, ``hsc trial``, ``hsc study``, ``hsc analyze``,
+``hsc teleop``, ``hsc run``, ``hsc sim-robot`` and ``hsc sim-device``."""
 
 from __future__ import annotations
 
@@ -48,6 +48,21 @@ def _cmd_cost(args: argparse.Namespace) -> int:
     print(f"  {'H':18s} {e.value:12.6g}")
     print(f"  |dH/dq_a| = {np.linalg.norm(e.grad_a):.4g}   |dH/dq_b| = {np.linalg.norm(e.grad_b):.4g}")
     print("  margins: joint limits as a fraction of the range, singularity as w, others in metres")
+    return 0
+
+
+def _cmd_spheres(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from hsc.sphere_report import draw, sphere_report
+
+    report = sphere_report(args.urdf, args.tool, args.resolution)
+    stem = Path(args.out) if args.out else Path(Path(args.urdf).stem + "_spheres.toml")
+    report.model.save(stem)
+    picture = stem.with_suffix(".png")
+    draw(report, picture)
+    print("\n".join(report.lines()))
+    print(f"wrote {stem} and {picture}")
     return 0
 
 
@@ -411,6 +426,14 @@ def build_parser() -> argparse.ArgumentParser:
     cost.add_argument("--params", help="parameter TOML file")
     cost.add_argument("--json", action="store_true", help="print JSON instead of a table")
     cost.set_defaults(func=_cmd_cost)
+    spheres = sub.add_parser("spheres", help="sphere model of a URDF: generate, report coverage per link, "
+                             "write the model (TOML) and a picture over the meshes (PNG)")
+    spheres.add_argument("urdf", help="URDF file")
+    spheres.add_argument("--tool", required=True, metavar="FRAME", help="tool frame (the arm's chain ends there)")
+    spheres.add_argument("--out", help="sphere TOML to write (default URDFNAME_spheres.toml); the PNG goes next to it")
+    spheres.add_argument("--resolution", type=float, default=0.03,
+                         help="mesh fit: largest reach of a sphere beyond the surface [m] (default 0.03)")
+    spheres.set_defaults(func=_cmd_spheres)
     trial = sub.add_parser("trial", help="run one simulated trial headless and write its outputs")
     trial.add_argument("--condition", default="SHR", help="SHR, SH, SR, S, THR, TH, TR or T (default SHR)")
     trial.add_argument("--subject", type=int, default=0, help="simulated participant number (default 0)")

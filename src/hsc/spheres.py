@@ -1,22 +1,22 @@
 """Sphere models of robot links (paper II-B3, Fig. 2e).
 
-Each link's collision primitive is turned into a capsule (a line-swept sphere) and the capsule
-is discretised into spheres, so that distances between arms are sums over sphere pairs with a
-smooth gradient. The rule (documented in docs/sphere-models.md):
+Each link is covered by spheres, so that distances between arms are sums over sphere pairs with a
+smooth gradient. The URDF's collision geometry comes from MuJoCo's URDF import
+(:mod:`hsc.urdf_model`); the rules (documented in docs/sphere-models.md):
 
-* capsule of radius r and segment length L: ``n = max(1, ceil(L / (spacing * r)))`` intervals,
-  ``n + 1`` sphere centres equally spaced on the segment (end points included) and sphere radius
+* a primitive is turned into a capsule (a line-swept sphere) and the capsule is discretised:
+  radius r, segment length L: ``n = max(1, ceil(L / (spacing * r)))`` intervals, ``n + 1`` sphere
+  centres equally spaced on the segment (end points included) and sphere radius
   ``R = sqrt(r**2 + (L / (2 n))**2)``. The union of the spheres then encloses the capsule, and
   the worst gap between the sphere envelope and the capsule is ``R - r`` (outward, at the
-  centres); the envelope never cuts into the capsule.
-* cylinder: the capsule with the same axis segment and radius (it encloses the cylinder);
-* box: a capsule along the box's longest axis with the half-diagonal of the cross-section as
-  radius;
-* sphere: itself;
-* mesh, or a robot with no collision geometry at all: a capsule of ``default_radius`` from the
-  link origin to each child joint origin; a mesh on a link without children (a tool mesh) gets
-  one sphere of ``default_radius`` at the mesh origin. Links without any collision element in a
-  robot that has collision geometry elsewhere get no spheres (they are frames, like a TCP).
+  centres); the envelope never cuts into the capsule. Cylinder: the capsule with the same axis
+  segment and radius; box: a capsule along the box's longest axis with the half-diagonal of the
+  cross-section as radius; sphere: itself;
+* a mesh: spheres fitted to its triangles (:mod:`hsc.sphere_fit`) whose union contains the whole
+  mesh surface, split until no sphere reaches more than ``resolution`` [m] beyond the surface;
+* a robot with no collision geometry at all: a capsule of ``default_radius`` from each link origin
+  to each child joint origin. Links without any collision element in a robot that has collision
+  geometry elsewhere get no spheres (they are frames, like a TCP).
 
 Models are stored as TOML (centres in each link's own frame, metres) and reloaded as they are.
 """
@@ -25,13 +25,14 @@ from __future__ import annotations
 
 import math
 import tomllib
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from hsc.errors import ModelError
+from hsc.sphere_fit import fit_mesh
+from hsc.urdf_model import UrdfModel, load_urdf_model
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,8 @@ class SphereModel:
     """All spheres of one robot, grouped by link (link frames, metres)."""
 
     links: tuple[LinkSpheres, ...]
-    spacing: float = 1.0
+    spacing: float = 1.0  # capsule rule parameter the model was made with [-]
+    resolution: float = 0.03  # mesh fit parameter the model was made with [m]
 
     @property
     def count(self) -> int:
@@ -68,6 +70,7 @@ class SphereModel:
         lines = [
             "# hsc sphere model. Units: metres. Centres are in each link's own frame.",
             f"spacing = {self.spacing!r}",
+            f"resolution = {self.resolution!r}",
             "",
         ]
         for ls in self.links:
@@ -92,6 +95,7 @@ class SphereModel:
         except (OSError, tomllib.TOMLDecodeError) as exc:
             raise ModelError(f"cannot read sphere model {path}: {exc}") from exc
         spacing = data.get("spacing", 1.0)
+        resolution = data.get("resolution", 0.03)
         grouped: dict[str, tuple[list[list[float]], list[float]]] = {}
         for k, entry in enumerate(data.get("sphere", [])):
             try:
@@ -111,7 +115,7 @@ class SphereModel:
             raise ModelError(f"{path}: no [[sphere]] entries")
         links = tuple(LinkSpheres(link, np.array(c, float), np.array(r, float))
                       for link, (c, r) in grouped.items())
-        return SphereModel(links, float(spacing))
+        return SphereModel(links, float(spacing), float(resolution))
 
 
 def discretise_capsule(capsule: Capsule, spacing: float = 1.0) -> LinkSpheres:
@@ -145,117 +149,79 @@ def capsule_gap(capsule: Capsule, spheres: LinkSpheres) -> float:
     return float(np.abs(envelope - capsule.radius).max())
 
 
-# --- URDF collision geometry -> capsules -------------------------------------------------
+# --- URDF collision geometry -> spheres -------------------------------------------------------
 
 
-def _floats(text: str | None, count: int, what: str) -> np.ndarray:
-    try:
-        values = np.array([float(v) for v in (text or "").split()])
-    except ValueError as exc:
-        raise ModelError(f"{what}: expected {count} numbers, got {text!r}") from exc
-    if values.shape != (count,) or not np.all(np.isfinite(values)):
-        raise ModelError(f"{what}: expected {count} finite numbers, got {text!r}")
-    return values
-
-
-def _rpy_matrix(rpy: np.ndarray) -> np.ndarray:
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
-
-
-def _origin(element: ET.Element | None, what: str) -> tuple[np.ndarray, np.ndarray]:
-    if element is None:
-        return np.eye(3), np.zeros(3)
-    xyz = _floats(element.get("xyz", "0 0 0"), 3, f"{what} origin xyz")
-    rpy = _floats(element.get("rpy", "0 0 0"), 3, f"{what} origin rpy")
-    return _rpy_matrix(rpy), xyz
-
-
-def _positive(element: ET.Element, attribute: str, what: str) -> float:
-    value = _floats(element.get(attribute), 1, f"{what} {attribute}")[0]
-    if value <= 0:
-        raise ModelError(f"{what} {attribute} must be > 0, got {value}")
-    return float(value)
-
-
-def capsules_from_urdf(root: ET.Element, default_radius: float = 0.05) -> list[Capsule | LinkSpheres]:
-    """Capsules (and exact spheres) of every link of a parsed URDF, in link frames."""
-    shapes: list[Capsule | LinkSpheres] = []
-    child_origins: dict[str, list[np.ndarray]] = {}
-    for joint in root.findall("joint"):
-        parent = joint.find("parent")
-        if parent is None or parent.get("link") is None:
-            raise ModelError(f"joint {joint.get('name')!r} has no parent link")
-        _, xyz = _origin(joint.find("origin"), f"joint {joint.get('name')}")
-        child_origins.setdefault(parent.get("link", ""), []).append(xyz)
-    any_collision = root.find("link/collision") is not None
-    for link in root.findall("link"):
-        name = link.get("name")
-        if not name:
-            raise ModelError("a <link> has no name")
-        segment_rule = not any_collision
-        for collision in link.findall("collision"):
-            what = f"link {name} collision"
-            R, p = _origin(collision.find("origin"), what)
-            geometry = collision.find("geometry")
-            if geometry is None or len(geometry) == 0:
-                raise ModelError(f"{what} has no geometry")
-            shape = geometry[0]
-            if shape.tag in ("cylinder", "capsule"):
-                radius = _positive(shape, "radius", what)
-                length = _positive(shape, "length", what)
+def capsules_from_shapes(urdf: UrdfModel, default_radius: float = 0.05,
+                         resolution: float = 0.03) -> list[Capsule | LinkSpheres]:
+    """Capsules of the primitives, fitted spheres of the meshes, exact spheres, per link frame."""
+    shapes = urdf.link_shapes()
+    child_origins = urdf.child_origins()
+    any_collision = any(shapes.values())
+    out: list[Capsule | LinkSpheres] = []
+    for name, link_shapes in shapes.items():
+        if not any_collision:  # no collision geometry anywhere: the segment rule for every link
+            for end in child_origins.get(name, []):
+                if np.linalg.norm(end) > 1e-9:
+                    out.append(Capsule(name, np.zeros(3), end, default_radius))
+            continue
+        for shape in link_shapes:
+            R, p = shape.T_link_geom[:3, :3], shape.T_link_geom[:3, 3]
+            if shape.kind in ("cylinder", "capsule"):
+                radius, length = shape.size
                 half = R @ np.array([0.0, 0.0, length / 2])
-                shapes.append(Capsule(name, p - half, p + half, radius))
-            elif shape.tag == "box":
-                size = _floats(shape.get("size"), 3, f"{what} box size")
-                if np.any(size <= 0):
-                    raise ModelError(f"{what} box size must be > 0, got {size}")
+                out.append(Capsule(name, p - half, p + half, radius))
+            elif shape.kind == "box":
+                size = np.asarray(shape.size)
                 axis = int(np.argmax(size))
                 others = [k for k in range(3) if k != axis]
                 radius = float(np.hypot(size[others[0]] / 2, size[others[1]] / 2))
                 half = R[:, axis] * size[axis] / 2
-                shapes.append(Capsule(name, p - half, p + half, radius))
-            elif shape.tag == "sphere":
-                radius = _positive(shape, "radius", what)
-                shapes.append(LinkSpheres(name, p[None, :], np.array([radius])))
-            elif shape.tag == "mesh":
-                segment_rule = True
-                if not any(np.linalg.norm(e) > 1e-9 for e in child_origins.get(name, [])):
-                    shapes.append(LinkSpheres(name, p[None, :], np.array([default_radius])))
+                out.append(Capsule(name, p - half, p + half, radius))
+            elif shape.kind == "sphere":
+                out.append(LinkSpheres(name, p[None, :], np.array([shape.size[0]])))
             else:
-                raise ModelError(f"{what}: unsupported geometry <{shape.tag}>")
-        if segment_rule:
-            for end in child_origins.get(name, []):
-                if np.linalg.norm(end) > 1e-9:
-                    shapes.append(Capsule(name, np.zeros(3), end, default_radius))
-    return shapes
+                assert shape.vertices is not None and shape.faces is not None
+                fitted = fit_mesh(shape.vertices, shape.faces, resolution)
+                out.append(_Fitted(name, fitted.centres, fitted.radii, fitted.reach))
+    return out
+
+
+@dataclass(frozen=True)
+class _Fitted(LinkSpheres):
+    reach: float = 0.0  # [m] largest R - d of the fitted spheres (hsc.sphere_fit)
 
 
 @dataclass(frozen=True)
 class GeneratedSpheres:
-    """A generated sphere model with the approximation report per link."""
+    """A generated sphere model with the approximation report per link.
+
+    ``worst_gap_per_link`` [m]: for capsules the envelope's worst outward gap (``R - r``), for
+    mesh links the fitted spheres' largest reach beyond the surface (``R - d``), 0 for spheres.
+    """
 
     model: SphereModel
     worst_gap_per_link: dict[str, float]  # [m]
 
 
-def spheres_from_urdf(urdf_text: str, spacing: float = 1.0, default_radius: float = 0.05) -> GeneratedSpheres:
-    """Generate the sphere model of a URDF (text) by the rule in the module docstring."""
-    try:
-        root = ET.fromstring(urdf_text)
-    except ET.ParseError as exc:
-        raise ModelError(f"malformed URDF XML: {exc}") from exc
+def spheres_from_urdf(urdf: str | Path | UrdfModel, spacing: float = 1.0, default_radius: float = 0.05,
+                      resolution: float = 0.03) -> GeneratedSpheres:
+    """Generate the sphere model of a URDF (file, text or :class:`~hsc.urdf_model.UrdfModel`).
+
+    ``spacing`` and ``default_radius`` are the capsule and segment rules' parameters,
+    ``resolution`` [m] the mesh fit's (module docstring, docs/sphere-models.md).
+    """
+    if not (math.isfinite(resolution) and resolution > 0):
+        raise ModelError(f"sphere resolution must be > 0 [m], got {resolution}")
+    model = load_urdf_model(urdf)
     grouped: dict[str, list[LinkSpheres]] = {}
     gaps: dict[str, float] = {}
-    for shape in capsules_from_urdf(root, default_radius):
+    for shape in capsules_from_shapes(model, default_radius, resolution):
         if isinstance(shape, Capsule):
             spheres = discretise_capsule(shape, spacing)
             gap = capsule_gap(shape, spheres)
+        elif isinstance(shape, _Fitted):
+            spheres, gap = LinkSpheres(shape.link, shape.centres, shape.radii), shape.reach
         else:
             spheres, gap = shape, 0.0
         grouped.setdefault(shape.link, []).append(spheres)
@@ -266,4 +232,4 @@ def spheres_from_urdf(urdf_text: str, spacing: float = 1.0, default_radius: floa
     )
     if not links:
         raise ModelError("the URDF gives no geometry to build spheres from")
-    return GeneratedSpheres(SphereModel(links, spacing), gaps)
+    return GeneratedSpheres(SphereModel(links, spacing, resolution), gaps)
