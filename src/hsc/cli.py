@@ -530,6 +530,7 @@ EXAMPLES: dict[str | None, tuple[str, ...]] = {
     None: ("hsc trial --condition SHR --subject 0 --out out/trial", "hsc study --subjects 15 --out out/study",
            "hsc analyze out/study"),
     "cost": ("hsc cost --config pregrasp", "hsc cost --q-a 0,-0.5,0.3,0,0.6,0 --q-b -0.77,0.1,0.4,0,0.3,0 --json"),
+    "spheres": ("hsc spheres ur5_robot.urdf --tool tool0 --out ur5_spheres.toml",),
     "trial": ("hsc trial --condition SHR --subject 0 --seed 0 --out out/trial",
               "hsc trial --condition TH --subject 3 --timeout 60 --mcap --out out/th3"),
     "study": ("hsc study --subjects 15 --out out/study --workers 2", "hsc study import out/real trials.csv"),

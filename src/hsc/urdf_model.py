@@ -146,7 +146,6 @@ class UrdfModel:
     @cached_property
     def geometry_model(self) -> mujoco.MjModel:
         """The compiled spec, for geometry only (moving links without mass get a negligible one)."""
-        mujoco = _mujoco()
         spec = self.spec()
         spec.compiler.boundmass = _GEOMETRY_BOUND_MASS
         spec.compiler.boundinertia = _GEOMETRY_BOUND_INERTIA
