@@ -65,7 +65,8 @@ def spheres(out: Path) -> list[Path]:
     views = (("front (x-z)", 0, 2), ("side (y-z)", 1, 2), ("top (x-y)", 0, 1))
     for k, (title, i, j) in enumerate(views):
         ax = fig.add_subplot(1, 3, k + 1)
-        for arm, q, color in ((system.arm_a, q_a, "tab:blue"), (system.arm_b, q_b, "tab:orange")):
+        # the colours of the MuJoCo scene: A orange, B blue
+        for arm, q, color in ((system.arm_a, q_a, "tab:orange"), (system.arm_b, q_b, "tab:blue")):
             kin = arm.kinematics(q)
             for centre, radius in zip(kin.sphere_centres, kin.sphere_radii, strict=True):
                 ax.add_patch(plt.Circle((centre[i], centre[j]), radius, color=color, alpha=0.25, lw=0.3))
@@ -76,7 +77,7 @@ def spheres(out: Path) -> list[Path]:
         ax.set_xlabel("xyz"[i] + " [m]")
         ax.set_ylabel("xyz"[j] + " [m]")
     n_a, n_b = system.arm_a.sphere_radii.size, system.arm_b.sphere_radii.size
-    fig.suptitle(f"sphere models at pregrasp: arm A (blue, {n_a} spheres), arm B (orange, {n_b})", fontsize=8)
+    fig.suptitle(f"sphere models at pregrasp: arm A (orange, {n_a} spheres), arm B (blue, {n_b})", fontsize=8)
     written = save_figure(fig, out / "spheres")
     plt.close(fig)
     return written

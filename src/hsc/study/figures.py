@@ -3,10 +3,12 @@ every subject's value, of (a) collisions, (b) completion time, (c) linear motion
 perceived effectiveness (when ratings exist), with the ANOVA's significant effects marked.
 
 Written as vector PDF and SVG with real text (fonts embedded as TrueType, text kept as text) and
-a 300 dpi PNG, through matplotlib's Agg backend (hsc.plot_style). Intervals: the Student-t
-interval of the mean for continuous metrics (as stats.json); for counts (collisions) a
-percentile bootstrap of the mean over subjects (10,000 resamples, fixed seed), which cannot
-leave the range of the data and so never goes below zero. Only panels with data are drawn.
+a 300 dpi PNG, through matplotlib's Agg backend (hsc.plot_style). Intervals: with the subjects'
+values at hand, a percentile bootstrap of the mean over subjects (10,000 resamples, fixed seed),
+which cannot leave the range of the data, so counts, times and lengths never get an interval
+below zero (the Student-t interval of stats.json does with few subjects or skewed counts: with
+N = 2 its half-width is 12.7 standard errors); without them, the Student-t interval of
+stats.json. Only panels with data are drawn.
 """
 
 from __future__ import annotations
@@ -78,7 +80,7 @@ def fig5(stats: dict[str, Any], folder: str | Path, stem: str = FIG5_STEM, frame
         means = np.array([r["mean"] if r["mean"] is not None else math.nan for r in rows], dtype=float)
         lows, highs = [], []
         for name, row, mean in zip(names, rows, means, strict=True):
-            if metric in COUNT_METRICS and frame is not None:
+            if frame is not None:
                 lo, hi = bootstrap_ci(_subject_values(frame, metric, name))
             else:
                 lo = row["ci_low"] if row["ci_low"] is not None else mean
@@ -108,7 +110,8 @@ def fig5(stats: dict[str, Any], folder: str | Path, stem: str = FIG5_STEM, frame
     for ax in list(axes.flat)[len(metrics):]:
         fig.delaxes(ax)
     n = stats.get("n_subjects", "?")
-    fig.suptitle(f"Mean, 95 % CI and subjects (N = {n}); blue: shared control, orange: teleoperation, "
+    interval = "bootstrap 95 % CI" if frame is not None else "Student-t 95 % CI"
+    fig.suptitle(f"Mean, {interval} and subjects (N = {n}); blue: shared control, orange: teleoperation, "
                  "hatched: haptic cues; * p < .05, ** p < .01, *** p < .001 (RM-ANOVA)", fontsize=7)
     written = save_figure(fig, Path(folder) / stem)
     plt.close(fig)
