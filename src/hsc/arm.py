@@ -72,6 +72,7 @@ class Arm:
         self._flange_id = self._frame_id(flange_frame) if flange_frame else None
         self.sphere_model = spheres
         self.urdf: UrdfModel | None = None
+        self.environment_auto_excluded: dict[str, int] = {}  # link -> spheres left out of h_E (hsc.floor_contact)
         self.sphere_coverage: dict[str, LinkCoverage] = {}
         self._attach_spheres(spheres, environment_exclude_links)
 

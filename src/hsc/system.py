@@ -12,6 +12,7 @@ from hsc.arm import Arm
 from hsc.costs import ConstraintCost
 from hsc.environment import Environment
 from hsc.errors import LayoutError
+from hsc.floor_contact import exclude_always_touching
 from hsc.layout import ArmLayout, SceneLayout, load_layout
 from hsc.params import SystemParams
 
@@ -27,6 +28,8 @@ class DualArmSystem:
     layout: SceneLayout | None = None
 
     def __post_init__(self) -> None:
+        for arm in (self.arm_a, self.arm_b):  # links in an obstacle at every configuration leave h_E
+            exclude_always_touching(arm, self.environment)
         self.cost = ConstraintCost(self.arm_a, self.arm_b, self.environment, self.params.cost)
 
     def configuration(self, name: str) -> tuple[np.ndarray, np.ndarray]:
