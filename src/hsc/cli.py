@@ -13,6 +13,7 @@ import numpy as np
 
 from hsc.errors import HscError
 from hsc.params import SystemParams
+from hsc.population import POPULATION_TRIAL_FN, POPULATIONS
 from hsc.system import paper_system
 
 
@@ -117,7 +118,8 @@ def _cmd_trial(args: argparse.Namespace) -> int:
 
             objects = SimVision(args.vision, CameraTiming(args.camera_hz, args.camera_latency)).source
         result = run_trial(args.condition, subject=args.subject, seed=args.seed, params=params,
-                           timeout=args.timeout, frame_callback=recorder, objects=objects)
+                           timeout=args.timeout, frame_callback=recorder, objects=objects,
+                           population=args.population)
         write_series(result.series, work, result.file_metadata())
         m = result.metrics
         plot_trial(result.series, work / PLOT_FILE,
@@ -175,10 +177,14 @@ def _cmd_study(args: argparse.Namespace) -> int:
         print(f"hsc study: error: {' and '.join(missing)} required (or use `hsc study import DIR CSV`)",
               file=sys.stderr)
         return 2
+    if args.trial_fn and args.population != "expert":
+        print("hsc study: error: --population and --trial-fn exclude each other", file=sys.stderr)
+        return 2
     try:
         summary = run_study(args.out, args.subjects, seed=args.seed, params=args.params, practice=args.practice,
                             executor=args.executor, workers=args.workers, address=args.address,
-                            trial_fn=args.trial_fn, timeout=args.timeout, layout=args.layout,
+                            trial_fn=args.trial_fn or POPULATION_TRIAL_FN[args.population],
+                            timeout=args.timeout, layout=args.layout,
                             seed_scheme=args.seed_scheme, progress=not args.no_progress,
                             max_trials=args.max_trials)
     except StudyInterrupted as exc:
@@ -450,6 +456,8 @@ def build_parser() -> argparse.ArgumentParser:
     trial.add_argument("--camera-hz", type=float, default=25.0, help="camera frame rate with --vision [Hz] (25)")
     trial.add_argument("--camera-latency", type=float, default=0.04,
                        help="camera latency with --vision, capture to usable result [s] (0.04)")
+    trial.add_argument("--population", choices=POPULATIONS, default="expert",
+                       help="skill of the simulated participant (docs/human-model.md, default expert)")
     trial.set_defaults(func=_cmd_trial)
     study = sub.add_parser("study", help="run or resume a virtual user study (sec. IV); `hsc study import DIR CSV` "
                            "adds real participants", description="Run N simulated subjects through the eight "
@@ -471,6 +479,9 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--no-progress", action="store_true", help="no progress bar")
     study.add_argument("--max-trials", type=int, default=100_000,
                        help="refuse to plan more trials than this (default 100000)")
+    study.add_argument("--population", choices=POPULATIONS, default="expert",
+                       help="skill of the simulated participants: expert (default), novice, or paper (4 experts "
+                       "in 15, the others novices); docs/human-model.md")
     study.add_argument("--trial-fn", default=None, help=argparse.SUPPRESS)  # module:function, for tests
     study_sub = study.add_subparsers(dest="study_command", metavar="{import}")
     study_import = study_sub.add_parser("import", help="import real participants' trials and ratings from a CSV "

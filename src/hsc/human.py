@@ -50,6 +50,7 @@ from hsc.control.status import ControlStatus, Mode
 from hsc.errors import InvalidConfiguration, InvalidParameter
 from hsc.master import DeviceProfile, MasterDevice, so3_exp, so3_log
 from hsc.params import ControlParams
+from hsc.population import EXPERT, Skill
 from hsc.tank import EnergyTank, TankParams
 
 __all__ = ["RANGES", "Hand", "ParameterRange", "Phase", "SimulatedOperator", "SubjectProfile", "sample_subject"]
@@ -403,6 +404,7 @@ class _Percept(NamedTuple):
     gripper_opening: float
 
 
+_MOVEMENTS = (Phase.APPROACH, Phase.BACK_OFF, Phase.DESCEND, Phase.LIFT)  # phases that start a movement
 DOWN = np.array([0.0, 0.0, -1.0])  # the gripper's approach axis z_G, pointing down (world)
 
 
@@ -498,16 +500,36 @@ class SimulatedOperator:
         tank: the energy tank between the cue and the device (hsc.tank, docs/passivity.md); default
             ``TankParams()`` (on). ``TankParams(enabled=False)`` renders the cue unchanged and
             only accounts (the level then shows what the cue drew).
+        skill: how the participant commands the 6-DoF handle (hsc.population; default the expert,
+            the original model). Its interface map is the one of ``R_world_master``, so a novice
+            is given the view it believes in (docs/human-model.md, "Populations").
+        crosstalk: (3, 3) [rad/m] unintended handle angular velocity per handle velocity (W), added
+            to the wanted handle twist (None: none).
+        movement_pause: [s] the operator holds still this long before each new movement (the
+            first one and every APPROACH, BACK_OFF, DESCEND and LIFT) to rotate the map mentally.
     """
 
     def __init__(self, subject: SubjectProfile, condition: Condition | str, *, params: ControlParams | None = None,
                  device: DeviceProfile | None = None, control_dt: float = 0.01,
                  R_world_master: np.ndarray | None = None, noise_seed: int | tuple[int, ...] = 0,
                  force_fade_in: float = FORCE_FADE_IN, object_size: float = 0.05,
-                 line_of_sight: np.ndarray | None = None, tank: TankParams | None = None) -> None:
+                 line_of_sight: np.ndarray | None = None, tank: TankParams | None = None,
+                 skill: Skill | None = None, crosstalk: np.ndarray | None = None,
+                 movement_pause: float = 0.0) -> None:
         if not isinstance(subject, SubjectProfile):
             raise InvalidParameter(f"subject must be a SubjectProfile, got {type(subject).__name__}")
         self.profile = subject
+        self.skill = skill if skill is not None else EXPERT
+        if not isinstance(self.skill, Skill):
+            raise InvalidParameter(f"skill must be a hsc.population.Skill, got {type(skill).__name__}")
+        self._crosstalk = None if crosstalk is None else np.array(crosstalk, dtype=float).reshape(3, 3)
+        if self._crosstalk is not None and not np.all(np.isfinite(self._crosstalk)):
+            raise InvalidParameter("crosstalk must be a finite (3, 3) matrix [rad/m]")
+        if not (math.isfinite(movement_pause) and movement_pause >= 0.0):
+            raise InvalidParameter(f"movement_pause must be >= 0 [s], got {movement_pause!r}")
+        self.movement_pause = float(movement_pause)
+        f = self.skill.rotation_noise_factor
+        self._noise_scale = None if f == 1.0 else np.array([1.0, 1.0, 1.0, f, f, f])
         self.condition = Condition.parse(condition) if isinstance(condition, str) else condition
         self.params = params or ControlParams()
         self.device_profile = device or DeviceProfile()
@@ -578,6 +600,8 @@ class SimulatedOperator:
         self.wanted_gripper_twist = np.zeros(6)  # [m/s, rad/s] world, from the last plan
         self.wanted_handle_twist = np.zeros(6)  # [m/s, rad/s] W, from the last plan (after noise)
         self.goal: np.ndarray | None = None  # current TCP goal (world) [m]
+        self._pause_until = -math.inf  # [s] mental rotation before a movement (movement_pause)
+        self._started = False  # whether the first percept has been acted on
 
     @property
     def gripper_closed(self) -> bool:
@@ -672,7 +696,7 @@ class SimulatedOperator:
         the point it is brought to (``p_target``, default the cube) below DEPTH_BIAS_RANGE: the two
         are compared side by side at the end of a movement, so each movement ends where it should
         but its path bends toward the misjudged point on the way."""
-        bias = self.profile.depth_bias * self._bias_scale
+        bias = self.profile.depth_bias * self._bias_scale * self.skill.depth_bias_gain
         if bias == 0.0:
             return p_cube
         offset = (p_cube if p_target is None else p_target) - p_gripper
@@ -747,6 +771,8 @@ class SimulatedOperator:
         self.phase = phase
         self.phase_times.setdefault(phase.value, self._now)
         self.phase_log.append((self._now, phase.value))
+        if phase in _MOVEMENTS:
+            self._pause_until = self._now + self.movement_pause
 
     def _grasp_rotation(self, R_g: np.ndarray, R_c: np.ndarray) -> np.ndarray:
         """The orientation the operator wants: pointing down, fingers on two cube faces. In shared
@@ -785,12 +811,13 @@ class SimulatedOperator:
         u[:3] = _capped(error, prof.feedback_gain, prof.peak_speed)
         if orient:
             rot = self._orientation_residual(seen)
-            u[3:] = _capped(rot, prof.feedback_gain, prof.peak_angular_speed)
+            u[3:] = _capped(rot, prof.feedback_gain, prof.peak_angular_speed * self.skill.angular_speed_factor)
             if not self.condition.shared_control:
                 # serial allocation of 6-DoF control (Masliah & Milgram 2000): with a large orientation
-                # error the operator mostly rotates, translating at SERIAL_TRANSLATION_SHARE of the speed
+                # error the operator mostly rotates, translating at the skill's serial_share of the speed
+                # (the expert's is SERIAL_TRANSLATION_SHARE)
                 excess = _norm(rot) / prof.orientation_tolerance - 1.0
-                u[:3] *= 1.0 - (1.0 - SERIAL_TRANSLATION_SHARE) * min(1.0, max(0.0, excess))
+                u[:3] *= 1.0 - (1.0 - self.skill.serial_share) * min(1.0, max(0.0, excess))
         return u
 
     def interface_map(self, command: Command, seen: _Percept) -> np.ndarray:
@@ -831,12 +858,20 @@ class SimulatedOperator:
         if seen is None:  # reaction time: holding still
             self.hand.command(np.zeros(6))
             return
+        if not self._started:  # the first movement is planned too (movement_pause)
+            self._started = True
+            self._pause_until = now + self.movement_pause
         goal, orient = self._goal_and_orientation(seen)
+        if now < self._pause_until and not self.clutched:  # rotating the map mentally: hold still
+            self.wanted_handle_twist = np.zeros(6)
+            self.hand.command(np.zeros(6))
+            return
         G, u_handle = self._aim(command, seen, goal, orient)
         if self._blocked(seen, goal, G @ u_handle):  # now backing off: aim at the new goal
             goal, orient = self._goal_and_orientation(seen)
             G, u_handle = self._aim(command, seen, goal, orient)
-        u_handle = u_handle * (1.0 + self.profile.motor_noise * self._noise)  # signal-dependent noise
+        noise = self._noise if self._noise_scale is None else self._noise * self._noise_scale
+        u_handle = u_handle * (1.0 + self.profile.motor_noise * noise)  # signal-dependent noise
         c = self.profile.cue_compliance
         if c > 0.0 and goal is not None:
             # voluntary yielding: go where the cue pushes (torques through ROTATION_LENGTH), fully in
@@ -845,6 +880,9 @@ class SimulatedOperator:
             distance = _norm(goal - seen.T_world_gripper[:3, 3])
             reach = (distance - 2.0 * self.profile.position_tolerance) / COMPLIANCE_RANGE
             u_handle = u_handle + (c * min(1.0, max(0.0, reach))) * self._felt_cue * _CUE_AXIS_SCALE
+        if self._crosstalk is not None:  # the hand turns the handle while translating it
+            u_handle = u_handle.copy()
+            u_handle[3:] += self._crosstalk @ u_handle[:3]
         self.wanted_handle_twist = u_handle
         x, rv = device.position, device.rotation_vector
         if not self.clutched:

@@ -43,6 +43,7 @@ from hsc.loop import ClosedLoop, LoopConfig, TickLog
 from hsc.master import DeviceProfile
 from hsc.params import CollisionParams, ControlParams, CostParams, SystemParams
 from hsc.passivity import PassivityMonitor, master_port_energy
+from hsc.population import POPULATIONS, crosstalk_axes, population_skill, study_position, view_angle
 from hsc.sim.cell import SimulatedCell
 from hsc.sim.config import SimRates
 from hsc.sim.plant import Plant
@@ -85,7 +86,8 @@ _TRIAL_COLUMNS = {"f_m": "float", "f_h": "float", "speed_b": "float", "phase": "
 _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
 
-METRIC_KEYS = ("success", "reason", "completion_time", "collisions", "path_length", "min_distance", "peak_force",
+METRIC_KEYS = ("success", "reason", "completion_time", "completion_time_arm", "first_command",
+               "first_motion", "population", "collisions", "path_length", "min_distance", "peak_force",
                "mean_force", "mean_speed_b", "passive_port", "passive_with_h", "passivity_violation_time",
                "passivity_surplus", "port_surplus", "tank_energy",
                "tank_dissipated", "tank_drawn", "tank_withheld", "tank_spilled", "tank_scaled_samples", "condition",
@@ -156,25 +158,42 @@ def _line_of_sight(system: DualArmSystem, p_cube: np.ndarray) -> np.ndarray:
 
 
 def make_participant(system: DualArmSystem, condition: Condition, subject: int, seed: int, rates: SimRates,
-                     profile: DeviceProfile, cube_position: np.ndarray | None = None) -> SimulatedOperator:
+                     profile: DeviceProfile, cube_position: np.ndarray | None = None, *, population: str = "expert",
+                     position: int | None = None) -> SimulatedOperator:
     """The simulated participant of a trial (and of ``hsc teleop``'s ghost, ``hsc run --device sim``,
     ``hsc sim-device``): subject ``subject`` of population ``seed``, noise seeded with (seed, subject,
     condition index), looking along the line from arm A's base to the cube at ``cube_position``
-    [m, W] (default: the layout's cube)."""
+    [m, W] (default: the layout's cube). ``population`` (hsc.population: expert, novice, paper) sets
+    its skill at study ``position`` (1..8; default the condition's place in the subject's Williams
+    order); a novice's interface map uses the master frame it believes in (the true one turned
+    toward its line of sight by the part of the view angle it does not compensate)."""
     if cube_position is None:
         if system.layout is None or "cube" not in system.layout.objects:
             raise LayoutError("the simulated participant needs a layout with a 'cube' object")
         cube_position = system.layout.objects["cube"].position
+    line_of_sight = _line_of_sight(system, cube_position)
+    if position is None:
+        position = 1 if population == "expert" else study_position(subject, condition.name)
+    skill = population_skill(population, subject, position)
+    extra: dict[str, Any] = {}
+    if not skill.is_expert:
+        # the controller's master frame is the world's (R_world_master = identity, docs/human-model.md)
+        missed = (1.0 - skill.view_compensation) * view_angle(line_of_sight)  # [rad] about world z
+        c, s = math.cos(missed), math.sin(missed)
+        extra = {"R_world_master": np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]),
+                 "crosstalk": crosstalk_axes(skill, seed, subject),
+                 "movement_pause": abs(missed) / skill.mental_rotation_rate}
     return SimulatedOperator(sample_subject(subject, seed), condition, params=system.params.control, device=profile,
                              control_dt=rates.control_dt,
                              noise_seed=(int(seed), int(subject), 1 + ALL_CONDITIONS.index(condition)),
-                             object_size=_cube_size(system), line_of_sight=_line_of_sight(system, cube_position))
+                             object_size=_cube_size(system), line_of_sight=line_of_sight, skill=skill, **extra)
 
 
 def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, system: DualArmSystem | None = None,
               params: SystemParams | None = None, rates: SimRates | None = None, timeout: float = 120.0,
               frame_callback: Callable[[Plant, float], None] | None = None,
-              objects: Callable[[SimulatedCell], ObjectSource] | None = None) -> TrialResult:
+              objects: Callable[[SimulatedCell], ObjectSource] | None = None, population: str = "expert",
+              position: int | None = None) -> TrialResult:
     """Run one trial of ``condition`` for virtual subject ``subject`` of population ``seed``.
 
     Args:
@@ -189,11 +208,16 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
         rates: loop rates (default SimRates(): 100 Hz control, 1 kHz master, physics at its default rate).
         timeout: simulated time limit [s]; reaching it ends the trial as a failure.
         frame_callback: called as ``frame_callback(plant, t)`` at every control tick (video).
+        population: "expert" (default, the original participant), "novice" or "paper" (4 experts
+            of every 15 subjects), hsc.population; position: the trial's place 1..8 in the study
+            (default: the condition's place in the subject's order), which sets a novice's learning.
     """
     wall_start = time.perf_counter()
     cond = Condition.parse(condition) if isinstance(condition, str) else condition
     if not isinstance(cond, Condition):
         raise InvalidParameter(f"condition must be a name or a Condition, got {condition!r}")
+    if population not in POPULATIONS:
+        raise InvalidParameter(f"unknown population {population!r}; valid: {', '.join(POPULATIONS)}")
     if not (isinstance(timeout, int | float) and math.isfinite(timeout) and timeout > 0):
         raise InvalidParameter(f"timeout must be a finite number > 0 [s], got {timeout!r}")
     if system is None:
@@ -213,7 +237,7 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
     if "parallelepiped" not in probe.state().object_poses:
         raise LayoutError("run_trial needs the layout objects 'cube' (A's object) and 'parallelepiped' (B's target)")
     operator = make_participant(system, cond, subject, seed, rates, controller.device,
-                                probe.state().T_world_cube[:3, 3])
+                                probe.state().T_world_cube[:3, 3], population=population, position=position)
     cell = SimulatedCell(system, rates, controller.device, operator, plant=probe)
     # objects: the plant's ground truth, or another source built on the cell (e.g. B's camera,
     # hsc.perception.sim.SimVision.source); a source with summary() adds "perception_<key>" metrics
@@ -227,6 +251,7 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
     log = TickLog(system.cost.names, _TRIAL_COLUMNS)
 
     first_motion: float | None = None
+    first_command: float | None = None  # [s] first tick the operator commands a handle motion
     success, reason = False, ""
     path_length, min_distance = 0.0, math.inf
     state = cell.state
@@ -275,6 +300,8 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
             cell.advance(record)
         except HscError as exc:
             failure = exc
+        if first_command is None and operator.wanted_handle_twist.any():
+            first_command = t
         held = cell.device.last_drive
         assert held is not None
         monitor.add_work(held.human_work)
@@ -290,13 +317,18 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
 
     series = log.arrays()
     force = np.linalg.norm(series["f_m"][:, :3], axis=1)
-    completion = None
-    if success:
-        completion = float(state.t - (first_motion if first_motion is not None else 0.0))
+    completion = completion_arm = None
+    if success:  # the task clock: from the operator's first commanded motion (both clocks are kept)
+        completion = float(state.t - (first_command if first_command is not None else 0.0))
+        completion_arm = float(state.t - (first_motion if first_motion is not None else 0.0))
     metrics: dict[str, Any] = {
         "success": success,
         "reason": reason,
         "completion_time": completion,
+        "completion_time_arm": completion_arm,
+        "first_command": first_command,
+        "first_motion": first_motion,
+        "population": population,
         "collisions": int(state.ab_contact_events),
         "path_length": path_length,
         "min_distance": float(min_distance),
