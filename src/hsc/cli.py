@@ -170,6 +170,8 @@ def _vision_trial_fn(vision: str) -> str | None:
 def _cmd_study(args: argparse.Namespace) -> int:
     if args.study_command == "import":
         return _cmd_study_import(args)
+    if args.study_command == "questionnaire":
+        return _cmd_study_questionnaire(args)
     from hsc.study.runner import StudyInterrupted, run_study
 
     missing = [flag for flag, value in (("--subjects", args.subjects), ("--out", args.out)) if value is None]
@@ -206,6 +208,14 @@ def _cmd_study(args: argparse.Namespace) -> int:
         print("  run the same command again to retry the trials that are not done")
         return 1
     print(f"  next: hsc analyze {summary.folder}")
+    return 0
+
+
+def _cmd_study_questionnaire(args: argparse.Namespace) -> int:
+    from hsc.study.questionnaire import import_questionnaire
+
+    summary = import_questionnaire(args.dir, args.csv)
+    print(f"stored the questionnaire of {summary.subjects} subjects ({summary.rows} rows) in {summary.folder}")
     return 0
 
 
@@ -483,7 +493,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help="skill of the simulated participants: expert (default), novice, or paper (4 experts "
                        "in 15, the others novices); docs/human-model.md")
     study.add_argument("--trial-fn", default=None, help=argparse.SUPPRESS)  # module:function, for tests
-    study_sub = study.add_subparsers(dest="study_command", metavar="{import}")
+    study_sub = study.add_subparsers(dest="study_command", metavar="{import,questionnaire}")
+    study_q = study_sub.add_parser("questionnaire", help="store real participants' questionnaire (effectiveness, "
+                                   "preference, NASA-TLX) in an imported study folder (format: docs/study.md)")
+    study_q.add_argument("dir", help="study folder with the participants' imported trials")
+    study_q.add_argument("csv", help="CSV file, one line per subject and condition")
     study_import = study_sub.add_parser("import", help="import real participants' trials and ratings from a CSV "
                                         "file (format: docs/study.md)")
     study_import.add_argument("dir", help="study folder (created when new)")

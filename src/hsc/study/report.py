@@ -9,7 +9,9 @@ from pathlib import Path
 from typing import Any
 
 from hsc.study.figures import fig5
-from hsc.study.stats import FACTOR_LABELS, LEVELS, METRIC_LABELS, analyze_store, significance_mark, study_frame
+from hsc.study.report_questionnaire import render_questionnaire
+from hsc.study.report_robust import normality_caveat, render_robust
+from hsc.study.stats import FACTOR_LABELS, LEVELS, METRIC_LABELS, analyze_store, significance_mark, store_frame
 from hsc.study.store import StudyStore
 
 REPORT_FILE = "report.md"
@@ -149,7 +151,7 @@ def render_report(stats: dict[str, Any], figures: list[str]) -> str:
 
     anova = stats.get("anova", {})
     if anova:
-        out += ["## Three-way repeated-measures ANOVA", "",
+        out += ["## Three-way repeated-measures ANOVA", "", *normality_caveat(stats),
                 "Within-subject factors control (T vs S), haptics (off vs on), arm B (still vs R); two levels "
                 "each, so sphericity holds. eta_p^2 = F df1 / (F df1 + df2). "
                 "Marks: * p < 0.05, ** p < 0.01, *** p < 0.001, n.s. not significant.", ""]
@@ -172,6 +174,8 @@ def render_report(stats: dict[str, Any], figures: list[str]) -> str:
             for note in res.get("notes", []):
                 out += [f"Note: {note}", ""]
 
+    out += render_robust(stats)
+    out += render_questionnaire(stats)
     if figures:
         out += ["## Figures", ""]
         out += [f"![Fig. 5]({name})" for name in figures if name.endswith(".png")]
@@ -190,7 +194,7 @@ def analyze_folder(folder: str | Path, out: str | Path | None = None, failed_tim
     with StudyStore.open(folder) as store:
         stats = analyze_store(store, failed_time=failed_time)
         stats["study"]["runs"] = store.runs()
-        frame = study_frame(store.trials(), store.ratings(), failed_time=failed_time)
+        frame, _ = store_frame(store, failed_time)
     figures = fig5(stats, target, frame=frame)
     written = {"stats": _atomic_text(target / STATS_FILE, json.dumps(_json_ready(stats), indent=2) + "\n")}
     written["report"] = _atomic_text(target / REPORT_FILE, render_report(stats, [p.name for p in figures]))

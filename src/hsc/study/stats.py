@@ -39,9 +39,11 @@ FACTORS: tuple[str, ...] = ("control", "haptics", "arm_b")
 LEVELS: dict[str, tuple[str, str]] = {"control": ("T", "S"), "haptics": ("off", "on"), "arm_b": ("still", "R")}
 FACTOR_LABELS = {"control": "control (T vs S)", "haptics": "haptics (off vs on)", "arm_b": "arm B (still vs R)"}
 METRIC_LABELS = {"completion_time": "completion time [s]", "path_length": "linear motion [m]",
-                 "collisions": "collisions", "effectiveness": "perceived effectiveness"}
+                 "collisions": "collisions", "effectiveness": "perceived effectiveness",
+                 "tlx_raw": "NASA-TLX (raw, 0-100)"}
 ANOVA_METRICS: tuple[str, ...] = ("completion_time", "path_length", "collisions")
-LOWER_IS_BETTER = {"completion_time": True, "path_length": True, "collisions": True, "effectiveness": False}
+LOWER_IS_BETTER = {"completion_time": True, "path_length": True, "collisions": True, "effectiveness": False,
+                   "tlx_raw": True}
 EFFECTS: tuple[tuple[str, ...], ...] = tuple(
     combo for k in (1, 2, 3) for combo in combinations(FACTORS, k))
 """Main effects and interactions in the order statsmodels reports them."""
@@ -337,7 +339,7 @@ def significance_mark(p: float | None) -> str:
 def analyze_frame(frame: pd.DataFrame) -> dict[str, Any]:
     """All statistics of a study frame (see the module docstring and :func:`study_frame`)."""
     has_ratings = "effectiveness" in frame and frame["effectiveness"].notna().any()
-    metrics = [m for m in (*ANOVA_METRICS, "effectiveness") if m in frame and frame[m].notna().any()]
+    metrics = [m for m in (*ANOVA_METRICS, "effectiveness", "tlx_raw") if m in frame and frame[m].notna().any()]
     described = list(dict.fromkeys([*metrics, *[m for m in ("min_distance", "peak_force", "mean_force",
                                                              "mean_speed_b", "duration") if m in frame]]))
     out: dict[str, Any] = {
@@ -355,6 +357,9 @@ def analyze_frame(frame: pd.DataFrame) -> dict[str, Any]:
     out["descriptives"] = {m: describe(frame, m) for m in described}
     out["shapiro"] = {m: shapiro_per_condition(frame, m) for m in metrics}
     out["anova"] = {m: rm_anova(frame, m) for m in metrics}
+    from hsc.study.robust import robust_analysis  # imports this module
+
+    out["robust"] = robust_analysis(frame, metrics)
     if not has_ratings:
         out["notes"].append("no perceived-effectiveness ratings in this study (simulated participants give none; "
                             "import them with `hsc study import`)")
@@ -368,10 +373,37 @@ def analyze_frame(frame: pd.DataFrame) -> dict[str, Any]:
     return out
 
 
+def store_frame(store: Any, failed_time: str = "duration") -> tuple[pd.DataFrame, pd.DataFrame | None]:
+    """The study frame of a :class:`~hsc.study.store.StudyStore` with its questionnaire
+    (``questionnaire.csv``, hsc.study.questionnaire): effectiveness joins the ratings and the raw
+    NASA-TLX becomes column ``tlx_raw``. Returns (frame, questionnaire or None)."""
+    from hsc.study.questionnaire import load_questionnaire
+
+    questionnaire = load_questionnaire(store.folder, {r["label"]: r["subject"] for r in store.subjects()})
+    ratings = list(store.ratings())
+    if questionnaire is not None:
+        ratings += [{"subject": int(s), "condition": c, "effectiveness": float(e)} for s, c, e in
+                    zip(questionnaire["subject"], questionnaire["condition"], questionnaire["effectiveness"],
+                        strict=True)]
+    frame = study_frame(store.trials(), ratings, failed_time=failed_time)
+    if questionnaire is not None and "tlx_raw" in questionnaire:
+        frame = frame.merge(questionnaire[["subject", "condition", "tlx_raw"]], on=["subject", "condition"],
+                            how="left")
+    return frame, questionnaire
+
+
 def analyze_store(store: Any, failed_time: str = "duration") -> dict[str, Any]:
-    """:func:`analyze_frame` of a :class:`~hsc.study.store.StudyStore`, plus the study's identity."""
-    frame = study_frame(store.trials(), store.ratings(), failed_time=failed_time)
+    """:func:`analyze_frame` of a :class:`~hsc.study.store.StudyStore` (with its questionnaire), plus
+    the study's identity."""
+    frame, questionnaire = store_frame(store, failed_time)
     result = analyze_frame(frame)
+    if questionnaire is not None:
+        from hsc.study.questionnaire import preference_summary
+
+        result["questionnaire"] = {"rows": len(questionnaire), "subjects": int(questionnaire["subject"].nunique()),
+                                   "tlx": "tlx_raw" in questionnaire}
+        if "preferred" in questionnaire:
+            result["questionnaire"]["preference"] = preference_summary(questionnaire)
     result["failed_time"] = failed_time
     info = store.info
     counts = store.counts()

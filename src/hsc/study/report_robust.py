@@ -1,0 +1,90 @@
+"""Markdown sections of report.md for the statistics of :mod:`hsc.study.robust` and the
+questionnaires (:mod:`hsc.study.questionnaire`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hsc.study.stats import METRIC_LABELS, significance_mark
+
+
+def _f(value: float | None, digits: int = 3) -> str:
+    if value is None:
+        return "-"
+    return "inf" if value == float("inf") else f"{value:.{digits}g}"
+
+
+def _p(value: float | None) -> str:
+    if value is None:
+        return "-"
+    return "< 0.001" if value < 0.001 else f"{value:.3f}"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return lines + [""]
+
+
+def normality_caveat(stats: dict[str, Any]) -> list[str]:
+    """One line per metric whose Shapiro-Wilk tests reject normality in some cell."""
+    out = []
+    for metric, rows in stats.get("shapiro", {}).items():
+        tested = [r for r in rows if r.get("normal") is not None]
+        failed = [r for r in tested if not r["normal"]]
+        if failed:
+            out.append(f"**{METRIC_LABELS.get(metric, metric)}**: normality is rejected in {len(failed)} of "
+                       f"{len(tested)} cells, so its F tests are a comparison with the paper's analysis, not a "
+                       "valid parametric test; the rank-based (ART) and mixed-model results below do not assume "
+                       "normal cells.")
+    return out + [""] if out else []
+
+
+def render_robust(stats: dict[str, Any]) -> list[str]:
+    robust = stats.get("robust") or {}
+    if not robust:
+        return []
+    out = ["## Beyond the paper's ANOVA", "",
+           "Aligned-rank-transform ANOVA (Wobbrock et al. 2011) for the 2x2x2 within design; linear mixed model "
+           "with a random intercept per subject (REML; estimate = second level minus first, interactions a "
+           "difference of differences); effect sizes with 95 % intervals (partial eta^2 from the noncentral F, "
+           "Cohen's d_z of the per-subject contrast from the noncentral t); for collisions a Poisson GEE with the "
+           "subject as cluster. Post-hoc: the 28 pairs of conditions, Holm-corrected.", ""]
+    for metric, res in robust.items():
+        out += [f"### {METRIC_LABELS.get(metric, metric)}", ""]
+        art = {e["effect"]: e for e in res["art"]["effects"]}
+        lmm = {e["effect"]: e for e in res["lmm"]["effects"]}
+        es = {e["effect"]: e for e in res["effect_sizes"]["effects"]}
+        rows = []
+        for name, e in es.items():
+            a, m = art.get(name, {}), lmm.get(name, {})
+            rows.append([e["label"],
+                         f"{_f(a.get('F'))}, p {_p(a.get('p'))} {significance_mark(a.get('p'))}" if a else "-",
+                         f"{_f(m.get('estimate'))} [{_f(m.get('ci_low'))}, {_f(m.get('ci_high'))}], p "
+                         f"{_p(m.get('p'))} {significance_mark(m.get('p'))}" if m else "-",
+                         f"{_f(e['eta_p2'])} [{_f(e['eta_ci_low'])}, {_f(e['eta_ci_high'])}]",
+                         f"{_f(e['dz'])} [{_f(e['dz_ci_low'])}, {_f(e['dz_ci_high'])}]"])
+        out += _table(["effect", "ART F(1, n-1), p", "LMM estimate [95 % CI], p", "eta_p^2 [95 % CI]",
+                       "d_z [95 % CI]"], rows)
+        var = res["lmm"].get("variance") or {}
+        if var:
+            out += [f"LMM variances: subject {_f(var.get('subject'))}, residual {_f(var.get('residual'))}.", ""]
+        for note in res["art"].get("notes", []) + res["lmm"].get("notes", []):
+            out += [f"Note: {note}", ""]
+        count = res.get("count_model")
+        if count:
+            out += [f"Count model ({count['method']}; fitted on {count['model_on']}):", ""]
+            out += _table(["factor", "rate ratio (2nd / 1st level) [95 % CI]", "p", "test"],
+                          [[e["label"], f"{_f(e['rate_ratio'])} [{_f(e['ci_low'])}, {_f(e['ci_high'])}]",
+                            _p(e["p"]), e["test"]] for e in count["effects"]])
+            for note in count.get("notes", []):
+                out += [f"Note: {note}", ""]
+        pairs = [p for p in res["posthoc"]["pairs"] if (p.get("p_w_holm") or 1.0) < 0.05
+                 or (p.get("p_t_holm") or 1.0) < 0.05]
+        out += [f"Post-hoc pairs significant after Holm (paired t or Wilcoxon): {len(pairs)} of "
+                f"{len(res['posthoc']['pairs'])}.", ""]
+        if pairs:
+            out += _table(["pair", "mean difference (2nd - 1st)", "t-test p (Holm)", "Wilcoxon p (Holm)", "d_z"],
+                          [[f"{p['a']} vs {p['b']}", _f(p["mean_diff"]), _p(p["p_t_holm"]), _p(p["p_w_holm"]),
+                            _f(p["dz"])] for p in pairs])
+    return out
