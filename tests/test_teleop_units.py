@@ -151,8 +151,8 @@ def test_arbitration_under_contention_has_exactly_one_winner():
 def test_tuning_accepts_valid_and_refuses_invalid_keeping_the_old_value():
     tuning = Tuning(SystemParams())
     assert tuning.apply("control.k_M", 1.5).ok and tuning.params.control.k_M == 1.5
-    for key, value, why in (("control.k_M", 0.0, "> 0"), ("control.d_th", 0.01, "hysteresis"),
-                            ("cost.collision.rho", -1.0, "> 0"), ("control.k_A1", math.nan, "finite"),
+    for key, value, why in (("control.k_M", 0.0, "[0.01, 10]"), ("control.d_th", 0.01, "hysteresis"),
+                            ("cost.collision.rho", -1.0, "[1e-06, 1] J m"), ("control.k_A1", math.nan, "finite"),
                             ("control.k_B1", True, "finite"), (FORCE_CAP_KEY, 0.0, "max_force")):
         before = tuning.value(key)
         result = tuning.apply(key, value)
@@ -165,12 +165,15 @@ def test_tuning_accepts_valid_and_refuses_invalid_keeping_the_old_value():
     assert tuning.apply("control.k_B2", 0.0).ok  # 0 is a valid k_B2 (arm B still)
 
 
-def test_every_tunable_is_a_real_parameter_and_its_slider_reaches_a_refused_value():
+def test_every_tunable_is_a_real_parameter_and_its_slider_ends_are_its_range():
+    """The slider spans the valid range (tests/test_param_ranges.py checks it is the parameter's);
+    its ends are accepted unless a bound between fields refuses them (d_th at 1 cm is below the
+    hysteresis band, a 15 N cap above the Virtuose's 10 N)."""
     tuning = Tuning(SystemParams())
     for t in TUNABLES:
         assert t.low <= tuning.value(t.key) <= t.high, t.key
-    refusable = [t for t in TUNABLES if not Tuning(SystemParams()).apply(t.key, t.low).ok]
-    assert len(refusable) >= len(TUNABLES) - 1  # all but k_B2 start at a refused 0
+    refused = {t.key for t in TUNABLES for end in (t.low, t.high) if not Tuning(SystemParams()).apply(t.key, end).ok}
+    assert refused == {"control.d_th", FORCE_CAP_KEY}
 
 
 def test_parameter_file_round_trip_and_bad_files(tmp_path):

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import copy
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ import numpy as np
 from hsc.environment import Box, Environment, Obstacle, Plane
 from hsc.errors import LayoutError
 from hsc.robots import ROBOTS_DIR
+from hsc.toml_io import read_toml
 
 PAPER_LAYOUT = Path(__file__).resolve().parent / "data" / "paper_scene.toml"
 
@@ -257,12 +257,7 @@ def check_trial_layout(layout: SceneLayout, dof_a: int, dof_b: int) -> None:
 def load_layout(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> SceneLayout:
     """Read a layout TOML (the paper scene by default), with optional dotted overrides."""
     path = Path(path) if path is not None else PAPER_LAYOUT
-    try:
-        raw = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise LayoutError(f"cannot read layout {path}: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise LayoutError(f"malformed layout {path}: {exc}") from exc
+    raw = read_toml(path, "layout", LayoutError)
     if overrides:
         raw = apply_overrides(raw, overrides)
     return parse_layout(raw, path.parent, path)

@@ -8,12 +8,14 @@ and the reasoning behind them are in docs/parameters.md.
 from __future__ import annotations
 
 import math
-import tomllib
+import numbers
+from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 from hsc.errors import InvalidParameter
+from hsc.toml_io import read_toml
 
 if TYPE_CHECKING:
     from hsc.master import DeviceProfile
@@ -21,14 +23,80 @@ if TYPE_CHECKING:
 T = TypeVar("T")
 
 
+def _show(value: object) -> str:
+    """repr for a message, a huge integer or a long text shortened so the message stays one line."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**30:
+        return f"a {len(str(abs(value)))}-digit integer"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
 def require_positive(owner: str, name: str, value: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-        raise InvalidParameter(f"{owner}.{name} must be a finite number > 0, got {value!r}")
+    if not (_is_number(value) and value > 0 and value < math.inf):
+        raise InvalidParameter(f"{owner}.{name} must be a finite number > 0, got {_show(value)}")
 
 
 def require_range(owner: str, name: str, value: float, lo: float, hi: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi):
-        raise InvalidParameter(f"{owner}.{name} must be in [{lo}, {hi}], got {value!r}")
+    if not (_is_number(value) and lo <= value <= hi):
+        raise InvalidParameter(f"{owner}.{name} must be in [{lo:g}, {hi:g}], got {_show(value)}")
+
+
+@dataclass(frozen=True)
+class Range:
+    """The closed interval ``[lo, hi]`` a parameter must lie in (each entry of a tuple parameter).
+
+    The one place of the parameters' ranges: the dataclasses check them, parameter files and the
+    teleop page's sliders (hsc.teleop.tuning) go through the dataclasses and read them. The
+    reason for every bound is in docs/parameters.md ("Valid ranges").
+    """
+
+    lo: float
+    hi: float
+    unit: str = ""
+    integer: bool = False
+
+    def __str__(self) -> str:
+        return f"[{self.lo:g}, {self.hi:g}]" + (f" {self.unit}" if self.unit else "")
+
+    def check(self, owner: str, name: str, value: object) -> None:
+        """Raise InvalidParameter naming ``owner.name`` and the range unless ``value`` is in it."""
+        kind = "an integer" if self.integer else "a number"
+        ok_type = isinstance(value, int) and not isinstance(value, bool) if self.integer else _is_number(value)
+        if not ok_type:
+            raise InvalidParameter(f"{owner}.{name} must be {kind} in {self}, got {_show(value)}")
+        # ints compare exactly (math.isfinite would overflow on a 400-digit one); NaN fails both comparisons
+        if not (self.lo <= value <= self.hi) or (isinstance(value, float) and not math.isfinite(value)):  # type: ignore[operator]
+            raise InvalidParameter(f"{owner}.{name} must be in {self}, got {_show(value)}")
+
+
+def check_ranges(obj: Any) -> None:
+    """Check every field of a parameter dataclass: those in its ``RANGES`` against their range,
+    booleans to be booleans, nested parameter tables to be of their class."""
+    owner = type(obj).__name__
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        if f.type == "bool" and not isinstance(value, bool):
+            raise InvalidParameter(f"{owner}.{f.name} must be true or false, got {_show(value)}")
+        table = globals().get(f.type) if isinstance(f.type, str) and f.type.endswith("Params") else None
+        if table is not None and not isinstance(value, table):
+            raise InvalidParameter(f"{owner}.{f.name} must be a {f.type}, got {value!r}")
+    for name, rng in getattr(obj, "RANGES", {}).items():
+        value = getattr(obj, name)
+        if isinstance(value, tuple):
+            for i, v in enumerate(value):
+                rng.check(owner, f"{name}[{i}]", v)
+        else:
+            rng.check(owner, name, value)
+
+
+# shared by the barrier terms: the shape parameters of eqs 3-5 (docs/parameters.md, "Valid ranges")
+_ALPHA = Range(0.1, 1000.0, "1/unit")
+_BETA = Range(0.1, 3.0)
+_FLOOR = Range(1e-6, 0.05, "unit")
 
 
 @dataclass(frozen=True)
@@ -44,10 +112,11 @@ class BarrierParams:
     beta: float  # [-]
     floor: float  # [unit]
 
+    RANGES: ClassVar[Mapping[str, Range]] = {"rho": Range(1e-6, 10.0, "J unit^beta"), "alpha": _ALPHA,
+                                             "beta": _BETA, "floor": _FLOOR}
+
     def __post_init__(self) -> None:
-        owner = type(self).__name__
-        for name in ("rho", "alpha", "beta", "floor"):
-            require_positive(owner, name, getattr(self, name))
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
@@ -59,6 +128,9 @@ class JointLimitParams(BarrierParams):
     beta: float = 1.0
     floor: float = 1.0e-3  # [fraction of range] ([rad] or [m] when not normalised)
     normalised: bool = True
+
+    RANGES: ClassVar[Mapping[str, Range]] = {"rho": Range(1e-6, 10.0, "J"), "alpha": Range(0.1, 1000.0, "1/range"),
+                                             "beta": _BETA, "floor": Range(1e-6, 0.05, "range")}
 
 
 @dataclass(frozen=True)
@@ -77,10 +149,10 @@ class SingularityParams(BarrierParams):
     gamma_linear: float = 2.0  # [1/m]
     gamma_angular: float = 1.0  # [-]
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        require_positive("SingularityParams", "gamma_linear", self.gamma_linear)
-        require_positive("SingularityParams", "gamma_angular", self.gamma_angular)
+    RANGES: ClassVar[Mapping[str, Range]] = {"rho": Range(1e-6, 1.0, "J"), "alpha": Range(0.1, 1000.0, "1/w"),
+                                             "beta": _BETA, "floor": Range(1e-6, 0.05, "w"),
+                                             "gamma_linear": Range(0.1, 100.0, "1/m"),
+                                             "gamma_angular": Range(0.1, 10.0)}
 
 
 @dataclass(frozen=True)
@@ -92,6 +164,9 @@ class CollisionParams(BarrierParams):
     beta: float = 1.0
     floor: float = 1.0e-3  # [m]
 
+    RANGES: ClassVar[Mapping[str, Range]] = {"rho": Range(1e-6, 1.0, "J m"), "alpha": Range(0.1, 1000.0, "1/m"),
+                                             "beta": _BETA, "floor": Range(1e-6, 0.05, "m")}
+
 
 @dataclass(frozen=True)
 class EnvironmentParams(BarrierParams):
@@ -101,6 +176,9 @@ class EnvironmentParams(BarrierParams):
     alpha: float = 60.0  # [1/m]
     beta: float = 1.0
     floor: float = 1.0e-3  # [m]
+
+    RANGES: ClassVar[Mapping[str, Range]] = {"rho": Range(1e-6, 1.0, "J m"), "alpha": Range(0.1, 1000.0, "1/m"),
+                                             "beta": _BETA, "floor": Range(1e-6, 0.05, "m")}
 
 
 @dataclass(frozen=True)
@@ -115,11 +193,7 @@ class SelfCollisionParams(BarrierParams):
     enabled: bool = False
     min_joint_gap: int = 3
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if not (isinstance(self.min_joint_gap, int) and self.min_joint_gap >= 1):
-            raise InvalidParameter(
-                f"SelfCollisionParams.min_joint_gap must be an integer >= 1, got {self.min_joint_gap!r}")
+    RANGES: ClassVar[Mapping[str, Range]] = {**CollisionParams.RANGES, "min_joint_gap": Range(1, 20, "joints", True)}
 
 
 @dataclass(frozen=True)
@@ -132,6 +206,9 @@ class CostParams:
     environment: EnvironmentParams = field(default_factory=EnvironmentParams)
     self_collision: SelfCollisionParams = field(default_factory=SelfCollisionParams)
     use_environment: bool = True
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
@@ -181,31 +258,32 @@ class ControlParams:
     handle_damping: float = 2.0  # [N s/m] b of the translations (the simulated master's own damping)
     handle_rotational_damping: float = 0.02  # [N m s/rad] b of the rotations
 
+    _GAIN: ClassVar[Range] = Range(0.01, 10.0)
+    RANGES: ClassVar[Mapping[str, Range]] = {
+        "k_A": _GAIN, "k_A1": _GAIN, "k_A2": _GAIN, "k_M": _GAIN,
+        "k_B1": Range(0.01, 100.0, "1/s"), "k_B2": Range(0.0, 10.0, "rad^2/(s J)"),
+        "d_th": Range(0.01, 1.0, "m"), "hysteresis": Range(0.0, 0.5, "m"),
+        "damping_threshold": Range(1e-6, 1.0), "damping_max": Range(1e-6, 1.0),
+        "feature_desired": Range(-10.0, 10.0), "orbit_distance": Range(0.0, 1.0, "m"),
+        "hold_distance": Range(1e-3, 1.0, "m"),
+        "acceleration_limit_a": Range(0.01, 1000.0, "rad/s^2"), "acceleration_limit_b": Range(0.01, 1000.0, "rad/s^2"),
+        "jerk_limit_a": Range(0.1, 1e5, "rad/s^3"), "jerk_limit_b": Range(0.1, 1e5, "rad/s^3"),
+        "handle_damping": Range(1e-3, 100.0, "N s/m"), "handle_rotational_damping": Range(1e-5, 1.0, "N m s/rad"),
+    }
+
     def __post_init__(self) -> None:
         owner = "ControlParams"
-        for name in ("k_A", "k_A1", "k_A2", "k_B1", "k_M", "d_th", "damping_threshold", "damping_max"):
-            require_positive(owner, name, getattr(self, name))
-        require_range(owner, "k_B2", self.k_B2, 0.0, 1e6)
-        require_range(owner, "hysteresis", self.hysteresis, 0.0, self.d_th)
-        require_range(owner, "orbit_distance", self.orbit_distance, 0.0, 10.0)
-        require_range(owner, "hold_distance", self.hold_distance, 1.0e-3, self.d_th - self.hysteresis / 2)
-        if len(self.feature_desired) != 2:
-            raise InvalidParameter(f"{owner}.feature_desired must be two numbers (x, y), got {self.feature_desired!r}")
-        for v in self.feature_desired:
-            require_range(owner, "feature_desired", v, -10.0, 10.0)
-        for name in ("limit_joint_rates", "stiffness_bound"):
-            if not isinstance(getattr(self, name), bool):
-                raise InvalidParameter(f"{owner}.{name} must be true or false, got {getattr(self, name)!r}")
-        for name in ("acceleration_limit_a", "acceleration_limit_b", "jerk_limit_a", "jerk_limit_b"):
+        for name in ("feature_desired", "acceleration_limit_a", "acceleration_limit_b", "jerk_limit_a",
+                     "jerk_limit_b"):
             values = getattr(self, name)
-            if not isinstance(values, tuple) or not values:
-                raise InvalidParameter(f"{owner}.{name} must be a non-empty list of numbers (one per joint), "
-                                       f"got {values!r}")
-            for v in values:
-                # 1e6 rad/s^2 (rad/s^3) is far beyond any arm: a bound against typos and overflow
-                require_range(owner, name, v, 1e-6, 1e6)
-        require_positive(owner, "handle_damping", self.handle_damping)
-        require_positive(owner, "handle_rotational_damping", self.handle_rotational_damping)
+            if not isinstance(values, tuple) or not values or (name == "feature_desired" and len(values) != 2):
+                what = "two numbers (x, y)" if name == "feature_desired" else \
+                    "a non-empty list of numbers (one per joint)"
+                raise InvalidParameter(f"{owner}.{name} must be {what}, got {values!r}")
+        check_ranges(self)
+        # bounds that depend on another field
+        require_range(owner, "hysteresis", self.hysteresis, 0.0, self.d_th)
+        require_range(owner, "hold_distance", self.hold_distance, 1.0e-3, self.d_th - self.hysteresis / 2)
 
 
 @dataclass(frozen=True)
@@ -219,13 +297,18 @@ class SystemParams:
     # an override may only lower the device's limit
     device_force_cap: float = 0.0
 
+    # the static bound; the cap must also be at most the chosen device's max_force
+    RANGES: ClassVar[Mapping[str, Range]] = {"device_force_cap": Range(0.0, 15.0, "N")}
+
     def __post_init__(self) -> None:
         from hsc.master import device_profile  # local: hsc.master imports this module
 
+        if not isinstance(self.device, str):
+            raise InvalidParameter(f"SystemParams.device must be a device name (a string), got {self.device!r}")
         profile = device_profile(self.device)  # raises InvalidParameter listing the valid names
+        check_ranges(self)
         cap = self.device_force_cap
-        if isinstance(cap, bool) or not isinstance(cap, int | float) or not (
-                math.isfinite(cap) and 0.0 <= cap <= profile.max_force):
+        if not (0.0 <= cap <= profile.max_force):
             raise InvalidParameter(f"SystemParams.device_force_cap must be in [0, {profile.max_force:g}] N "
                                    f"(0: the {profile.name} limit), got {cap!r}")
 
@@ -251,12 +334,11 @@ class SystemParams:
 
     @staticmethod
     def load(path: str | Path) -> SystemParams:
-        path = Path(path)
+        data = read_toml(path, "parameter file", InvalidParameter)
         try:
-            data = tomllib.loads(path.read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise InvalidParameter(f"cannot read parameter file {path}: {exc}") from exc
-        return SystemParams.from_dict(data)
+            return SystemParams.from_dict(data)
+        except InvalidParameter as exc:
+            raise InvalidParameter(f"parameter file {path}: {exc}") from None
 
     def with_overrides(self, overrides: dict[str, Any]) -> SystemParams:
         """A copy with dotted-path overrides, e.g. ``{"cost.collision.rho": 0.01}``."""
@@ -272,6 +354,27 @@ class SystemParams:
                 raise InvalidParameter(f"unknown parameter {dotted!r}")
             node[parts[-1]] = value
         return SystemParams.from_dict(data)
+
+
+def parameter_ranges() -> Iterator[tuple[str, Range]]:
+    """Every ranged parameter of :class:`SystemParams` as (dotted path, range), in file order."""
+    def walk(obj: Any, prefix: str) -> Iterator[tuple[str, Range]]:
+        ranges = getattr(obj, "RANGES", {})
+        for f in fields(obj):
+            value = getattr(obj, f.name)
+            if hasattr(value, "__dataclass_fields__"):
+                yield from walk(value, f"{prefix}{f.name}.")
+            elif f.name in ranges:
+                yield f"{prefix}{f.name}", ranges[f.name]
+    yield from walk(SystemParams(), "")
+
+
+def parameter_range(dotted: str) -> Range:
+    """The range of one parameter by its dotted path, e.g. ``"cost.collision.rho"``."""
+    for name, rng in parameter_ranges():
+        if name == dotted:
+            return rng
+    raise InvalidParameter(f"no ranged parameter {dotted!r}")
 
 
 def build_dataclass(cls: type[T], data: dict[str, Any], where: str) -> T:
@@ -291,23 +394,30 @@ def build_dataclass(cls: type[T], data: dict[str, Any], where: str) -> T:
             values[name] = build_dataclass(type(current), value, f"{where}.{name}")
         elif isinstance(current, bool):
             if not isinstance(value, bool):
-                raise InvalidParameter(f"{where}.{name} must be true or false, got {value!r}")
+                raise InvalidParameter(f"{where}.{name} must be true or false, got {_show(value)}")
             values[name] = value
         elif isinstance(current, int | float):
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise InvalidParameter(f"{where}.{name} must be a number, got {value!r}")
-            values[name] = type(current)(value) if isinstance(current, float) else value
+                raise InvalidParameter(f"{where}.{name} must be a number, got {_show(value)}")
+            values[name] = _as_float(value, f"{where}.{name}") if isinstance(current, float) else value
         elif isinstance(current, tuple):
             if not isinstance(value, list | tuple) or not all(isinstance(v, int | float) for v in value):
-                raise InvalidParameter(f"{where}.{name} must be a list of numbers, got {value!r}")
-            values[name] = tuple(float(v) for v in value)
+                raise InvalidParameter(f"{where}.{name} must be a list of numbers, got {_show(value)}")
+            values[name] = tuple(_as_float(v, f"{where}.{name}") for v in value)
         elif isinstance(current, str):
             if not isinstance(value, str):
-                raise InvalidParameter(f"{where}.{name} must be a string, got {value!r}")
+                raise InvalidParameter(f"{where}.{name} must be a string, got {_show(value)}")
             values[name] = value
         else:
             values[name] = value
     return replace(default, **values)  # type: ignore[type-var]
+
+
+def _as_float(value: int | float, where: str) -> float:
+    try:
+        return float(value)
+    except OverflowError:  # an integer beyond float range (e.g. 400 digits in a file)
+        raise InvalidParameter(f"{where} is out of range: got {_show(value)}") from None
 
 
 def dict_to_toml(data: dict[str, Any], prefix: str = "") -> str:

@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 from hsc.errors import HscError, InvalidParameter
 from hsc.master import DeviceProfile
-from hsc.params import SystemParams
+from hsc.params import Range, SystemParams, parameter_range
 
 __all__ = ["FORCE_CAP_KEY", "TUNABLES", "Tunable", "Tuning", "TuningResult"]
 
@@ -28,42 +28,56 @@ FORCE_CAP_KEY = "device_force_cap"
 
 @dataclass(frozen=True)
 class Tunable:
-    """One slider: a dotted SystemParams path (or :data:`FORCE_CAP_KEY`) and its slider range.
+    """One slider: a dotted SystemParams path (or :data:`FORCE_CAP_KEY`) and its slider step.
 
-    The range is what the slider offers, not what is valid: it deliberately reaches values the
-    validators refuse (0 for a gain that must be > 0), which are then refused and reverted.
+    The slider spans the parameter's valid range (:func:`hsc.params.parameter_range`, the one place
+    of the ranges); a value a client sends from outside it, or one a bound between fields refuses
+    (d_th below the hysteresis, a force cap above the device's), is refused and reverted.
     """
 
     key: str
     label: str
-    low: float
-    high: float
     step: float
     folder: str
-    unit: str = ""
+
+    @property
+    def range(self) -> Range:
+        return parameter_range(self.key)
+
+    @property
+    def low(self) -> float:
+        return float(self.range.lo)
+
+    @property
+    def high(self) -> float:
+        return float(self.range.hi)
+
+    @property
+    def unit(self) -> str:
+        return self.range.unit
 
 
-def _barrier(term: str, title: str, rho_high: float, alpha_high: float, rho_unit: str) -> tuple[Tunable, ...]:
+def _barrier(term: str, title: str, rho_step: float) -> tuple[Tunable, ...]:
     return (
-        Tunable(f"cost.{term}.rho", f"{title} rho", 0.0, rho_high, rho_high / 200, f"H: {title}", rho_unit),
-        Tunable(f"cost.{term}.alpha", f"{title} alpha", 0.0, alpha_high, alpha_high / 200, f"H: {title}", "1/unit"),
-        Tunable(f"cost.{term}.beta", f"{title} beta", 0.0, 3.0, 0.05, f"H: {title}", "-"),
+        Tunable(f"cost.{term}.rho", f"{title} rho", rho_step, f"H: {title}"),
+        Tunable(f"cost.{term}.alpha", f"{title} alpha", 0.5, f"H: {title}"),
+        Tunable(f"cost.{term}.beta", f"{title} beta", 0.05, f"H: {title}"),
     )
 
 
 TUNABLES: tuple[Tunable, ...] = (
-    Tunable("control.k_A", "k_A (eq 8)", 0.0, 5.0, 0.05, "gains", "-"),
-    Tunable("control.k_A1", "k_A1 (eqs 11, 13)", 0.0, 5.0, 0.05, "gains", "-"),
-    Tunable("control.k_A2", "k_A2 (eqs 11, 13)", 0.0, 5.0, 0.05, "gains", "-"),
-    Tunable("control.k_B1", "k_B1 (eq 7)", 0.0, 5.0, 0.05, "gains", "1/s"),
-    Tunable("control.k_B2", "k_B2 (eq 7)", 0.0, 1.0, 0.01, "gains", "rad^2/(s J)"),
-    Tunable("control.k_M", "k_M (eqs 15-17)", 0.0, 5.0, 0.05, "gains", "-"),
-    Tunable("control.d_th", "d_th", 0.0, 0.5, 0.01, "gains", "m"),
-    Tunable(FORCE_CAP_KEY, "force cap", 0.0, 20.0, 0.5, "gains", "N"),
-    *_barrier("joint_limits", "joint limits", 1.0, 100.0, "J"),
-    *_barrier("singularity", "singularity", 0.01, 150.0, "J"),
-    *_barrier("collision", "collision", 0.2, 100.0, "J m"),
-    *_barrier("environment", "environment", 0.02, 150.0, "J m"),
+    Tunable("control.k_A", "k_A (eq 8)", 0.01, "gains"),
+    Tunable("control.k_A1", "k_A1 (eqs 11, 13)", 0.01, "gains"),
+    Tunable("control.k_A2", "k_A2 (eqs 11, 13)", 0.01, "gains"),
+    Tunable("control.k_B1", "k_B1 (eq 7)", 0.01, "gains"),
+    Tunable("control.k_B2", "k_B2 (eq 7)", 0.01, "gains"),
+    Tunable("control.k_M", "k_M (eqs 15-17)", 0.01, "gains"),
+    Tunable("control.d_th", "d_th", 0.01, "gains"),
+    Tunable(FORCE_CAP_KEY, "force cap", 0.5, "gains"),
+    *_barrier("joint_limits", "joint limits", 1e-3),
+    *_barrier("singularity", "singularity", 1e-5),
+    *_barrier("collision", "collision", 1e-4),
+    *_barrier("environment", "environment", 1e-4),
 )
 _BY_KEY = {t.key: t for t in TUNABLES}
 
