@@ -2,7 +2,8 @@
 
 For ``--subjects`` simulated participants (population seed ``--seed``) and every condition, one
 trial per vision: ``ideal`` (the true point, through the same camera source so it is measured the
-same way), ``tag`` (the AprilTag on the parallelepiped) and ``blob`` (its green). Writes a
+same way), ``tag`` (the AprilTag on the parallelepiped), ``blob`` (its green) and ``tag+a`` (the
+tag for B, and A's object from the cube's tag seen by the layout's scene camera). Writes a
 Markdown report (``--out``, default docs/perception-report.md) with the detector's error against
 the ideal projection (px at the rendered size and normalised), the share of images in which the
 target was seen, at the border, occluded or lost, how often arm A hid it (ground truth, MuJoCo
@@ -25,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-VISIONS = ("ideal", "tag", "blob")
+VISIONS = ("ideal", "tag", "blob", "tag+a")  # tag+a: A's object from the scene camera too
 
 
 def one(job: tuple[str, str, int, int, float]) -> dict[str, Any]:
@@ -33,7 +34,8 @@ def one(job: tuple[str, str, int, int, float]) -> dict[str, Any]:
     from hsc.trial import run_trial
 
     vision, condition, subject, seed, timeout = job
-    result = run_trial(condition, subject, seed, timeout=timeout, objects=SimVision(vision).source)
+    mode, _, a = vision.partition("+")
+    result = run_trial(condition, subject, seed, timeout=timeout, objects=SimVision(mode, perceive_a=a == "a").source)
     row = {k: v for k, v in result.metrics.items() if isinstance(v, int | float | str | bool) or v is None}
     row["vision"] = vision
     return row
@@ -69,7 +71,7 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         "err px max | err norm p50 | err norm p95 | depth err p50 | used err px p50 | used err px p95 |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for v in ("tag", "blob"):
+    for v in ("tag", "blob", "tag+a"):
         r = by[v]
         lines.append(f"| {v} | {sum(int(x['perception_frames'] or 0) for x in r)} | "
                      + " | ".join(_fmt(100 * _mean(r, f"perception_{k}"), 1) + " %" for k in
@@ -80,6 +82,16 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
                      + f" | {_fmt(100 * _mean(r, 'perception_depth_err_p50'), 1)} % | "
                      + " | ".join(_fmt(_mean(r, f"perception_{k}"), 2) for k in ("used_err_px_p50", "used_err_px_p95"))
                      + " |")
+    r = by["tag+a"]
+    lines += ["", "## Arm A's object perceived by the scene camera (vision tag+a)", "",
+              "| images | seen | at border | occluded | lost | err p50 [mm] | err p95 [mm] | used err p50 [mm] | "
+              "used err p95 [mm] | used err max [mm] |", "|---|---|---|---|---|---|---|---|---|---|",
+              f"| {sum(int(x.get('perception_a_frames') or 0) for x in r)} | "
+              + " | ".join(_fmt(100 * _mean(r, f"perception_a_{k}"), 1) + " %" for k in
+                           ("seen", "at_border", "occluded", "lost"))
+              + " | " + " | ".join(_fmt(_mean(r, f"perception_a_{k}"), 2) for k in
+                                   ("err_mm_p50", "err_mm_p95", "used_err_mm_p50", "used_err_mm_p95",
+                                    "used_err_mm_max")) + " |"]
     lines += ["", "## B's task and the trial metrics, per vision (mean over subjects and conditions)", "",
               "| vision | success | completion time [s] | collisions | min distance [m] | peak force [N] | "
               "B task err mean [-] | B task err max [-] | target out of view | real-time factor |",

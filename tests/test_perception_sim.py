@@ -116,3 +116,45 @@ def test_trial_servoes_b_on_the_detected_tag() -> None:
     assert m["perception_err_px_p95"] < 2.0
     assert m["perception_task_err_max"] < 0.02  # B keeps the box's centre near s_d
     assert m["perception_out_of_view"] == 0.0
+
+
+def test_scene_camera_sees_the_cube_where_it_is(cell) -> None:
+    """The layout's fixed camera and the cube's tag give the cube's centre in the world."""
+    from hsc.sim.render import render
+    from hsc.sim.scene_cameras import scene_cameras
+
+    cell.reset()
+    plant = cell.plant
+    camera = scene_cameras(plant.system.layout.raw)["scene"]
+    calibration = render_calibration(plant.model, camera.width, camera.height, camera.name)
+    image = render(plant, camera.name, camera.width, camera.height)
+    detection = scene_tag_detector(plant.system.layout, "cube").detect(image, calibration)
+    assert detection.status is DetectionStatus.SEEN and detection.p_camera is not None
+    T = camera.T_world_camera
+    p_world = T[:3, :3] @ detection.p_camera + T[:3, 3]
+    truth = plant.state().object_poses["cube"][:3, 3]
+    assert np.linalg.norm(p_world - truth) < 0.002
+
+
+@pytest.mark.parametrize("table, message", [
+    ({"position": [0, 0, 1], "look_at": [0, 0, 0]}, "straight below"),
+    ({"position": [0, 0], "look_at": [1, 0, 0]}, "position must be 3"),
+    ({"position": [0, 0, 1], "look_at": [1, 0, 0], "hfov": 4}, "hfov"),
+    ({"position": [0, 0, 1], "look_at": [1, 0, 0], "fov": 1}, "unknown key"),
+])
+def test_scene_camera_tables_are_checked(table, message) -> None:
+    from hsc.errors import LayoutError
+    from hsc.sim.scene_cameras import scene_cameras
+
+    with pytest.raises(LayoutError, match=message):
+        scene_cameras({"camera": {"scene": table}})
+
+
+def test_trial_with_a_perceived_cube() -> None:
+    from hsc.trial import run_trial
+
+    result = run_trial("SHR", 0, 0, timeout=1.0, objects=SimVision("tag", perceive_a=True).source)
+    m = result.metrics
+    assert m["perception_a_frames"] == pytest.approx(11, abs=1)  # 10 Hz
+    assert m["perception_a_seen"] == 1.0
+    assert m["perception_a_used_err_mm_max"] < 2.0

@@ -76,7 +76,8 @@ class SceneLayout:
 
 
 # The keys each table may hold: anything else is a typo (``base_rpi``) and refused, as in parameter files.
-TOP_KEYS = frozenset({"name", "arm_a", "arm_b", "obstacle", "object", "configuration"})
+TOP_KEYS = frozenset({"name", "arm_a", "arm_b", "obstacle", "object", "configuration",
+                      "camera"})  # [camera.<name>]: fixed cameras (hsc.sim.scene_cameras)
 ARM_KEYS = frozenset({"urdf", "spheres", "tool_frame", "flange_frame", "base_xyz", "base_rpy",
                       "environment_exclude_links", "locked_joints"})
 OBSTACLE_KEYS = {"plane": frozenset({"type", "name", "point", "normal"}),

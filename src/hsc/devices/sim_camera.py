@@ -14,8 +14,8 @@ Per :meth:`PlantCamera.read` at the plant's time t (once per control tick):
    as ``target_b`` = its last measured world position (re-projected by the controller through the
    current kinematics); with no detection yet, a ``NOT_DETECTED`` feature (eq 7 then only descends
    H, and the controller reports B_TARGET_LOST);
-3. arm A's object is the plant's ground truth unless ``cube`` gives a second camera source for it
-   (:class:`SceneCameraObject`).
+3. arm A's object is the plant's ground truth unless ``cube`` gives a camera source for it
+   (:class:`SceneCameraObject`: a fixed camera of the layout that sees the cube's tag).
 
 ``tracker=None`` is ideal vision through the same source: B's target is the true point (what
 ``PlantObjects`` gives), nothing is rendered, and the ground-truth statistics below are still kept,
@@ -50,7 +50,7 @@ from hsc.sim.mjcf import CAMERA_NAME
 from hsc.sim.scene import OWNER_A
 from hsc.vision import Feature, FeatureStatus, project_point
 
-__all__ = ["CameraTiming", "PlantCamera", "render_calibration"]
+__all__ = ["CameraTiming", "PlantCamera", "SceneCameraObject", "render_calibration"]
 
 _EPS = 1e-9  # [s] time comparisons on the plant's clock
 _NOT_DETECTED = Feature(0.0, 0.0, 0.0, FeatureStatus.NOT_DETECTED)
@@ -139,7 +139,9 @@ class PlantCamera:
                 self._current = self._pending.popleft()[1]
         feature, target_b = self._output(truth)
         self._record_tick(now, truth, T_true, feature, target_b)
-        object_a = state.object_poses[self.object_a][:3, 3] if self.cube is None else self.cube.read_point()
+        object_a = state.object_poses[self.object_a][:3, 3]
+        if self.cube is not None:
+            object_a = self.cube.point(now, object_a)
         return ObjectSample(now, object_a, target_b, feature, object_held=state.cube_in_gripper)
 
     def sample_age(self, now: float) -> float:
@@ -262,4 +264,69 @@ class PlantCamera:
         out["out_of_view"] = sum(not v for _, _, v, _ in self.ticks) / len(self.ticks) if self.ticks else math.nan
         out["render_ms_p50"] = 1e3 * _percentile(self.render_times, 50)
         out["detect_ms_p50"] = 1e3 * _percentile(self.detect_times, 50)
+        if self.cube is not None:
+            out.update(self.cube.summary())
+        return out
+
+
+class SceneCameraObject:
+    """``SceneCameraObject(hub, camera, tracker, timing)``: arm A's object perceived by a fixed
+    camera of the layout (:class:`hsc.sim.scene_cameras.SceneCamera`, whose pose is known), at the
+    timing's rate and latency like :class:`PlantCamera`. :meth:`point` gives the object's world
+    position [m]: the newest usable detection, else the last one (hidden: the gripper over the cube),
+    else ``fallback`` (nothing detected yet). Ground truth is kept for :meth:`summary` only."""
+
+    def __init__(self, hub: PlantHub, camera: Any, tracker: FeatureTracker, timing: CameraTiming,
+                 object_name: str = "cube") -> None:
+        self.hub, self.camera, self.tracker, self.timing = hub, camera, tracker, timing
+        self.object_name = object_name
+        self._T = camera.T_world_camera
+        self._period = 1.0 / timing.rate_hz
+        self._next = -math.inf
+        self._pending: deque[tuple[float, Percept]] = deque()
+        self._current: Percept | None = None
+        self.frames: list[tuple[str, float]] = []  # per image: status, |p - truth| [m] (nan when not found)
+        self.used: list[float] = []  # per read: |point - truth| [m]
+
+    def point(self, now: float, truth: np.ndarray) -> np.ndarray:
+        if now >= self._next - _EPS:
+            from hsc.sim.render import render
+
+            image = render(self.hub.plant, self.camera.name, self.timing.width, self.timing.height)
+            percept = self.tracker.update(image, now, self._T)
+            d = percept.detection
+            err = math.nan
+            if d.status.found and d.p_camera is not None:
+                p = self._T[:3, :3] @ d.p_camera + self._T[:3, 3]
+                err = float(np.linalg.norm(p - truth))
+            self.frames.append((d.status.value, err))
+            if self._current is None and not self._pending:
+                self._current = percept
+            else:
+                self._pending.append((now + self.timing.latency, percept))
+            self._next = now + self._period if not math.isfinite(self._next) else \
+                max(self._next + self._period, now + _EPS)
+        while self._pending and self._pending[0][0] <= now + _EPS:
+            self._current = self._pending.popleft()[1]
+        current = self._current
+        point = self._fallback() if current is None or current.p_world is None else current.p_world
+        self.used.append(float(np.linalg.norm(point - truth)))
+        return point
+
+    def _fallback(self) -> np.ndarray:
+        return np.array(self.hub.plant.scene.objects[self.object_name].rest_position, dtype=float)
+
+    def summary(self) -> dict[str, float]:
+        """``a_frames``, ``a_seen`` / ``a_at_border`` / ``a_occluded`` / ``a_lost`` (shares of images),
+        ``a_err_mm_p50`` / ``_p95`` (found images), ``a_used_err_mm_p50`` / ``_p95`` / ``_max`` (every
+        tick: the position shared control used vs the true one)."""
+        n = len(self.frames)
+        out: dict[str, float] = {"a_frames": float(n)}
+        for status in DetectionStatus:
+            out[f"a_{status.value}"] = sum(s == status.value for s, _ in self.frames) / n if n else math.nan
+        err = [1e3 * e for _, e in self.frames if math.isfinite(e)]
+        used = [1e3 * e for e in self.used]
+        out.update(a_err_mm_p50=_percentile(err, 50), a_err_mm_p95=_percentile(err, 95),
+                   a_used_err_mm_p50=_percentile(used, 50), a_used_err_mm_p95=_percentile(used, 95),
+                   a_used_err_mm_max=max(used) if used else math.nan)
         return out

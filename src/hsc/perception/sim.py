@@ -3,7 +3,9 @@
 :class:`SimVision` names the vision (``"ideal"``: the true point projected through the kinematics,
 what trials use by default; ``"tag"``: the AprilTag on the parallelepiped's top face, see
 :mod:`hsc.sim.markers`; ``"blob"``: the parallelepiped's green) and the camera's timing, and
-builds the :class:`~hsc.devices.sim_camera.PlantCamera` object source of a simulated cell. It is
+builds the :class:`~hsc.devices.sim_camera.PlantCamera` object source of a simulated cell.
+``perceive_a=True`` also perceives arm A's object: the cube's tag seen by the layout's fixed camera
+``[camera.scene]`` (10 Hz, 50 ms latency, the layout's image size). It is
 a small frozen value, so a study's worker processes can be handed it.
 
 The blob's apparent area, ``BLOB_AREA`` [m^2], is the silhouette's green area times Z^2/(fx fy)
@@ -17,16 +19,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from hsc.devices.sim_camera import CameraTiming, PlantCamera, render_calibration
+from hsc.devices.sim_camera import CameraTiming, PlantCamera, SceneCameraObject, render_calibration
 from hsc.errors import InvalidParameter
 from hsc.perception.detectors import BlobDetector, Detector, TagDetector
 from hsc.perception.tracker import FeatureTracker
 from hsc.sim.markers import MARKER_THICKNESS, MARKERS
+from hsc.sim.scene_cameras import scene_cameras
 
 __all__ = ["BLOB_AREA", "VISIONS", "SimVision", "scene_tag_detector"]
 
 VISIONS = ("ideal", "tag", "blob")
 BLOB_AREA = 3.96e-3  # [m^2] module docstring
+SCENE_CAMERA = "scene"  # the layout's fixed camera that sees A's object
+SCENE_CAMERA_TIMING = CameraTiming(rate_hz=10.0, latency=0.05)  # its size comes from the layout
 
 
 def scene_tag_detector(layout: Any, name: str = "parallelepiped") -> TagDetector:
@@ -45,6 +50,9 @@ class SimVision:
 
     mode: str = "tag"
     timing: CameraTiming = field(default_factory=CameraTiming)
+    # arm A's object from the layout's fixed camera "scene" and the cube's tag (else the plant's truth)
+    perceive_a: bool = False
+    scene_timing: CameraTiming = field(default_factory=lambda: SCENE_CAMERA_TIMING)
 
     def __post_init__(self) -> None:
         if self.mode not in VISIONS:
@@ -66,4 +74,14 @@ class SimVision:
         tracker = None
         if detector is not None:
             tracker = FeatureTracker(detector, render_calibration(plant.model, self.timing.width, self.timing.height))
-        return PlantCamera(cell.hub, tracker, self.timing)
+        cube = None
+        if self.perceive_a:
+            cameras = scene_cameras(plant.system.layout.raw)
+            if SCENE_CAMERA not in cameras:
+                raise InvalidParameter(f"perceiving arm A's object needs a [camera.{SCENE_CAMERA}] in the layout")
+            cam = cameras[SCENE_CAMERA]
+            timing = CameraTiming(self.scene_timing.rate_hz, self.scene_timing.latency, cam.width, cam.height)
+            cube_tracker = FeatureTracker(scene_tag_detector(plant.system.layout, "cube"),
+                                          render_calibration(plant.model, cam.width, cam.height, cam.name))
+            cube = SceneCameraObject(cell.hub, cam, cube_tracker, timing)
+        return PlantCamera(cell.hub, tracker, self.timing, cube=cube)

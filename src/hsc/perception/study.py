@@ -12,15 +12,20 @@ from typing import Any
 
 from hsc.perception.sim import SimVision
 
-__all__ = ["TRIAL_FUNCTIONS", "blob_trial", "ideal_trial", "tag_trial"]
+__all__ = ["TRIAL_FUNCTIONS", "blob_trial", "ideal_trial", "tag_a_trial", "tag_trial"]
 
 
-def _trial(mode: str, condition: Any, **kwargs: Any) -> Any:
+def _trial(mode: str, condition: Any, perceive_a: bool = False, **kwargs: Any) -> Any:
     from hsc.trial import run_trial
 
-    result = run_trial(condition, objects=SimVision(mode).source, **kwargs)
-    result.metrics["vision"] = mode
+    result = run_trial(condition, objects=SimVision(mode, perceive_a=perceive_a).source, **kwargs)
+    result.metrics["vision"] = mode + ("+a" if perceive_a else "")
     return result
+
+
+def tag_a_trial(condition: Any, **kwargs: Any) -> Any:
+    """B on its detected tag, and A's shared control on the cube's tag seen by the scene camera."""
+    return _trial("tag", condition, perceive_a=True, **kwargs)
 
 
 def tag_trial(condition: Any, **kwargs: Any) -> Any:
@@ -39,4 +44,4 @@ def ideal_trial(condition: Any, **kwargs: Any) -> Any:
 
 
 TRIAL_FUNCTIONS = {"tag": "hsc.perception.study:tag_trial", "blob": "hsc.perception.study:blob_trial",
-                   "ideal": "hsc.perception.study:ideal_trial"}
+                   "ideal": "hsc.perception.study:ideal_trial", "tag+a": "hsc.perception.study:tag_a_trial"}

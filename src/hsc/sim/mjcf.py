@@ -60,6 +60,7 @@ from hsc.errors import ModelError
 from hsc.layout import ArmLayout, SceneLayout
 from hsc.sim.config import ServoGains, SimRates
 from hsc.sim.markers import add_markers
+from hsc.sim.scene_cameras import add_scene_cameras
 from hsc.sim.urdf import Joint, Robot, load_urdf
 from hsc.vision import CameraIntrinsics
 
@@ -310,6 +311,7 @@ def scene_xml(layout: SceneLayout, arms: tuple[ArmSpec, ArmSpec], *, rates: SimR
                   diffuse="0.6 0.6 0.6", castshadow="false")
     _el(world, "camera", name=OVERVIEW_CAMERA, pos=_num(OVERVIEW_EYE),
                   xyaxes=_look_at(OVERVIEW_EYE, OVERVIEW_TARGET), fovy="45")
+    add_scene_cameras(world, layout.raw)  # the layout's fixed cameras (hsc.sim.scene_cameras)
     _environment(world, layout)
     for spec in arms:
         _link_body(world, spec, spec.robot.root, spec.T_world_base, None, gains, fovy)
