@@ -158,3 +158,35 @@ def test_trial_with_a_perceived_cube() -> None:
     assert m["perception_a_frames"] == pytest.approx(11, abs=1)  # 10 Hz
     assert m["perception_a_seen"] == 1.0
     assert m["perception_a_used_err_mm_max"] < 2.0
+
+
+def test_scene_camera_rate_and_latency(cell) -> None:
+    from hsc.devices.sim_camera import SceneCameraObject
+    from hsc.sim.scene_cameras import scene_cameras
+
+    cell.reset()
+    plant = cell.plant
+    camera = scene_cameras(plant.system.layout.raw)["scene"]
+    tracker = FeatureTracker(scene_tag_detector(plant.system.layout, "cube"),
+                             render_calibration(plant.model, camera.width, camera.height, camera.name))
+    cube = SceneCameraObject(cell.hub, camera, tracker, CameraTiming(10.0, 0.15, camera.width, camera.height))
+    truth = plant.state().object_poses["cube"][:3, 3]
+    used = []
+    for _ in range(40):
+        cube.point(cell.hub.stamp, truth)
+        assert cube._current is not None
+        used.append((cell.hub.stamp, cube._current.stamp))
+        cell.hub.step()
+    captures = np.arange(4) * 0.1
+    assert len(cube.frames) == 4
+    for now, stamp in used:
+        ready = [c for c in captures if c + 0.15 <= now + 1e-9]
+        assert stamp == pytest.approx(max(ready) if ready else 0.0)
+
+
+def test_cli_refuses_perceive_a_without_a_camera(tmp_path, capsys) -> None:
+    from hsc.cli import main
+
+    assert main(["trial", "--perceive-a", "--out", str(tmp_path / "t")]) == 2
+    assert "--perceive-a needs --vision" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
