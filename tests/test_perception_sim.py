@@ -190,3 +190,13 @@ def test_cli_refuses_perceive_a_without_a_camera(tmp_path, capsys) -> None:
     assert main(["trial", "--perceive-a", "--out", str(tmp_path / "t")]) == 2
     assert "--perceive-a needs --vision" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_study_trial_functions_resolve_and_run() -> None:
+    from hsc.perception.study import TRIAL_FUNCTIONS
+    from hsc.study.runner import resolve_trial_fn
+
+    fns = {v: resolve_trial_fn(path) for v, path in TRIAL_FUNCTIONS.items()}
+    result = fns["tag+a"]("SH", subject=1, seed=0, system=None, params=None, rates=None, timeout=0.3)
+    assert result.metrics["vision"] == "tag+a"
+    assert result.metrics["perception_frames"] > 0 and result.metrics["perception_a_frames"] > 0

@@ -93,6 +93,9 @@ def _cmd_trial(args: argparse.Namespace) -> int:
         print(f"hsc trial: error: --timeout must be a finite number of seconds > 0, got {args.timeout}",
               file=sys.stderr)
         return 2
+    if args.perceive_a and args.vision == "truth":
+        print("hsc trial: error: --perceive-a needs --vision ideal, tag or blob", file=sys.stderr)
+        return 2
     params = SystemParams.load(args.params) if args.params else None
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -116,7 +119,8 @@ def _cmd_trial(args: argparse.Namespace) -> int:
             from hsc.devices.sim_camera import CameraTiming
             from hsc.perception.sim import SimVision
 
-            objects = SimVision(args.vision, CameraTiming(args.camera_hz, args.camera_latency)).source
+            objects = SimVision(args.vision, CameraTiming(args.camera_hz, args.camera_latency),
+                                perceive_a=args.perceive_a).source
         result = run_trial(args.condition, subject=args.subject, seed=args.seed, params=params,
                            timeout=args.timeout, frame_callback=recorder, objects=objects,
                            population=args.population)
@@ -174,6 +178,10 @@ def _cmd_study(args: argparse.Namespace) -> int:
         return _cmd_study_questionnaire(args)
     from hsc.study.runner import StudyInterrupted, run_study
 
+    if args.vision != "truth" and args.population != "expert":
+        print("hsc study: error: --vision runs the expert population only (hsc.perception.study); "
+              "drop --population or --vision", file=sys.stderr)
+        return 2
     missing = [flag for flag, value in (("--subjects", args.subjects), ("--out", args.out)) if value is None]
     if missing:
         print(f"hsc study: error: {' and '.join(missing)} required (or use `hsc study import DIR CSV`)",
@@ -185,7 +193,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
     try:
         summary = run_study(args.out, args.subjects, seed=args.seed, params=args.params, practice=args.practice,
                             executor=args.executor, workers=args.workers, address=args.address,
-                            trial_fn=args.trial_fn or POPULATION_TRIAL_FN[args.population],
+                            trial_fn=args.trial_fn or _vision_trial_fn(args.vision)
+                            or POPULATION_TRIAL_FN[args.population],
                             timeout=args.timeout, layout=args.layout,
                             seed_scheme=args.seed_scheme, progress=not args.no_progress,
                             max_trials=args.max_trials)
@@ -463,6 +472,8 @@ def build_parser() -> argparse.ArgumentParser:
     trial.add_argument("--vision", choices=("truth", "ideal", "tag", "blob"), default="truth",
                        help="B's target: the plant's truth (default), or B's rendered camera with the AprilTag or "
                             "colour-blob detector ('ideal': the camera source without images; docs/perception.md)")
+    trial.add_argument("--perceive-a", action="store_true",
+                       help="with --vision: A's object from the cube's tag seen by the layout's scene camera")
     trial.add_argument("--camera-hz", type=float, default=25.0, help="camera frame rate with --vision [Hz] (25)")
     trial.add_argument("--camera-latency", type=float, default=0.04,
                        help="camera latency with --vision, capture to usable result [s] (0.04)")
@@ -492,6 +503,9 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--population", choices=POPULATIONS, default="expert",
                        help="skill of the simulated participants: expert (default), novice, or paper (4 experts "
                        "in 15, the others novices); docs/human-model.md")
+    study.add_argument("--vision", choices=("truth", "ideal", "tag", "blob", "tag+a"), default="truth",
+                       help="B's target in every trial: truth (default) or B's camera (hsc trial --vision); "
+                       "tag+a: A's object perceived too (hsc trial --vision tag --perceive-a)")
     study.add_argument("--trial-fn", default=None, help=argparse.SUPPRESS)  # module:function, for tests
     study_sub = study.add_subparsers(dest="study_command", metavar="{import,questionnaire}")
     study_q = study_sub.add_parser("questionnaire", help="store real participants' questionnaire (effectiveness, "
