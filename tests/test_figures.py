@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from hsc.study.figures import bootstrap_ci, fig5
+from hsc.study.figures import bootstrap_ci, fig5, panel_intervals
 from hsc.study.stats import analyze_frame, study_frame
 from hsc.trial_io import plot_trial
 
@@ -75,3 +75,19 @@ def test_fig6_shades_mode_phase_gripper_and_collisions(tmp_path):
     assert (tmp_path / "trial.png").exists() and (tmp_path / "trial.pdf").exists()
     assert Image.open(tmp_path / "trial.png").info["dpi"][0] == pytest.approx(300, abs=1)
     assert written == tmp_path / "trial.png"
+
+
+def test_fig5_intervals_stay_non_negative_with_two_subjects():
+    """With N = 2 the Student-t interval of stats.json spans 12.7 standard errors and goes below zero;
+    the figure's intervals (bootstrap over the subjects) stay inside the data."""
+    frame = study_frame(_trials(n=2, seed=3))
+    stats = analyze_frame(frame)
+    for metric in ("collisions", "completion_time", "path_length"):
+        rows = stats["descriptives"][metric]
+        names, means, lows, highs = panel_intervals(rows, metric, frame)
+        assert np.all(lows >= 0.0) and np.all(lows <= means + 1e-12) and np.all(highs >= means - 1e-12), metric
+        for name, lo, hi in zip(names, lows, highs, strict=True):
+            values = frame.loc[frame["condition"] == name, metric].dropna().to_numpy(dtype=float)
+            assert values.min() - 1e-12 <= lo and hi <= values.max() + 1e-12
+    t_low = min(r["ci_low"] for r in stats["descriptives"]["completion_time"] if r["ci_low"] is not None)
+    assert t_low < 0.0  # what the figure would have drawn with the t interval

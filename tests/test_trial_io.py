@@ -81,7 +81,8 @@ def test_every_column_of_a_real_trial_has_a_unit_and_the_file_names_the_trial(tm
     field = schema.field("q_a_2")
     assert field.metadata[b"unit"] == b"rad" and field.metadata[b"component"] == meta["joint_names_a"][2].encode()
     assert schema.field("f_m_4").metadata[b"component"] == b"ty"
-    assert schema.field("f_m_4").metadata[b"frame"] == b"M"
+    for name in ("u_m", "f_cmd", "f_m", "f_h"):  # the handle's twist and wrenches: master frame
+        assert all(schema.field(f"{name}_{k}").metadata[b"frame"] == b"M" for k in range(6)), name
     assert schema.field("t").metadata[b"unit"] == b"s"
     assert schema.field("H_collision_ab").metadata[b"unit"] == b"J"
     # the annotations change nothing in the values

@@ -61,6 +61,21 @@ def _subject_values(frame: Any, metric: str, condition: str) -> np.ndarray:
     return rows.dropna().to_numpy(dtype=float)
 
 
+def panel_intervals(rows: list[dict[str, Any]], metric: str, frame: Any = None
+                    ) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """(conditions, means, interval bottoms, interval tops) of one Fig. 5 panel (module docstring)."""
+    names = [r["condition"] for r in rows]
+    means = np.array([r["mean"] if r["mean"] is not None else math.nan for r in rows], dtype=float)
+    lows, highs = np.empty(len(rows)), np.empty(len(rows))
+    for k, (name, row, mean) in enumerate(zip(names, rows, means, strict=True)):
+        if frame is not None:
+            lows[k], highs[k] = bootstrap_ci(_subject_values(frame, metric, name))
+        else:
+            lows[k] = row["ci_low"] if row["ci_low"] is not None else mean
+            highs[k] = row["ci_high"] if row["ci_high"] is not None else mean
+    return names, means, lows, highs
+
+
 def fig5(stats: dict[str, Any], folder: str | Path, stem: str = FIG5_STEM, frame: Any = None) -> list[Path]:
     """Draw the Fig. 5 panels present in ``stats["descriptives"]`` (per-subject points from ``frame``,
     :func:`hsc.study.stats.study_frame`); returns the written files (PDF, SVG, PNG)."""
@@ -75,25 +90,14 @@ def fig5(stats: dict[str, Any], folder: str | Path, stem: str = FIG5_STEM, frame
                              constrained_layout=True)
     rng = np.random.default_rng(0)  # jitter of the subject points only
     for k, (ax, metric) in enumerate(zip(axes.flat, metrics, strict=False)):
-        rows = descriptives[metric]
-        names = [r["condition"] for r in rows]
-        means = np.array([r["mean"] if r["mean"] is not None else math.nan for r in rows], dtype=float)
-        lows, highs = [], []
-        for name, row, mean in zip(names, rows, means, strict=True):
-            if frame is not None:
-                lo, hi = bootstrap_ci(_subject_values(frame, metric, name))
-            else:
-                lo = row["ci_low"] if row["ci_low"] is not None else mean
-                hi = row["ci_high"] if row["ci_high"] is not None else mean
-            lows.append(mean - lo)
-            highs.append(hi - mean)
+        names, means, lows, highs = panel_intervals(descriptives[metric], metric, frame)
         x = np.arange(len(names))
         colors = ["tab:blue" if name.startswith("S") else "tab:orange" for name in names]
         bars = ax.bar(x, means, color=colors, alpha=0.55, edgecolor="black", linewidth=0.5, width=0.7)
         for bar, name in zip(bars, names, strict=True):
             bar.set_hatch("///" if "H" in name else "")
-        ax.errorbar(x, means, yerr=[np.nan_to_num(lows), np.nan_to_num(highs)], fmt="none", ecolor="black",
-                    capsize=3, lw=0.9)
+        ax.errorbar(x, means, yerr=[np.nan_to_num(means - lows), np.nan_to_num(highs - means)], fmt="none",
+                    ecolor="black", capsize=3, lw=0.9)
         for i, name in enumerate(names):
             values = _subject_values(frame, metric, name)
             if values.size:
