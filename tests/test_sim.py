@@ -394,8 +394,10 @@ def test_b_camera_image_follows_the_pinhole_model(plant: Plant, system: hsc.Dual
 
 def test_contact_sensors_leave_the_physics_unchanged() -> None:
     scene = build_scene(load_layout())
-    start, end = scene.xml.index("<sensor>"), scene.xml.index("</sensor>") + len("</sensor>")
-    bare = mujoco.MjModel.from_xml_string(scene.xml[:start] + scene.xml[end:])
+    spec = scene.spec.copy()
+    for sensor in list(spec.sensors):
+        spec.delete(sensor)
+    bare = spec.compile()
     assert bare.nsensor == 0 and scene.model.nsensor == 1 + len(scene.arm_a.spec.gripper)
     datas = [mujoco.MjData(scene.model), mujoco.MjData(bare)]
     rng = np.random.default_rng(5)

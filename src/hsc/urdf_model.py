@@ -9,7 +9,8 @@
   URDF link stays a body, a frame of its own) and visual geometry discarded (collision only),
 * the collision geometry of every link in the link's own frame (:meth:`link_shapes`; meshes as
   vertices and triangles as MuJoCo loaded and scaled them),
-* the child-joint origins of every link (the segment rule of :mod:`hsc.spheres`).
+* the child-joint origins of every link (the segment rule of :mod:`hsc.spheres`),
+* the joints with their URDF type, parent and child links and ``<limit>`` values (:meth:`joints`).
 
 Pinocchio's model is built from the same text by :mod:`hsc.arm`. Units: metres; poses are 4x4
 transforms ``T_link_geom``.
@@ -17,6 +18,7 @@ transforms ``T_link_geom``.
 
 from __future__ import annotations
 
+import math
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -61,6 +63,43 @@ class Shape:
     T_link_geom: np.ndarray  # (4, 4)
     vertices: np.ndarray | None = None  # (V, 3), link frame, meshes only
     faces: np.ndarray | None = None  # (F, 3)
+
+
+@dataclass(frozen=True)
+class JointInfo:
+    """A URDF joint: type ("revolute", "continuous", "prismatic", "fixed", ...), links and
+    ``<limit>`` values [rad or m; rad/s or m/s; N m or N] (missing ones are +/- inf)."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    lower: float = -math.inf
+    upper: float = math.inf
+    velocity: float = math.inf
+    effort: float = math.inf
+
+    @property
+    def moving(self) -> bool:
+        return self.type in ("revolute", "continuous", "prismatic")
+
+    @property
+    def bounded(self) -> bool:
+        """False for a continuous joint (an unbounded revolute: no position limits)."""
+        return self.type != "continuous"
+
+
+def _limit(element: ET.Element | None, key: str, default: float, where: str) -> float:
+    text = None if element is None else element.get(key)
+    if text is None:
+        return default
+    try:
+        value = float(text)
+    except ValueError as exc:
+        raise ModelError(f"{where}: limit {key} must be a number, got {text!r}") from exc
+    if math.isnan(value):
+        raise ModelError(f"{where}: limit {key} is not a number")
+    return value
 
 
 def resolve_uri(uri: str, folder: Path) -> Path:
@@ -109,6 +148,45 @@ class UrdfModel:
             raise ModelError(f"{where}: root element is <{root.tag}>, expected <robot>")
         self.name = root.get("name") or Path(where).stem
         self.links = tuple(str(link.get("name")) for link in root.findall("link"))
+        self._joints = tuple(self._joint(j) for j in root.findall("joint"))
+
+    def _joint(self, element: ET.Element) -> JointInfo:
+        name = str(element.get("name", "?"))
+        where = f"{self.where} joint {name!r}"
+        parent, child = element.find("parent"), element.find("child")
+        if parent is None or child is None or not parent.get("link") or not child.get("link"):
+            raise ModelError(f"{where}: needs <parent link=...> and <child link=...>")
+        kind = str(element.get("type", ""))
+        limit = element.find("limit")
+        bounded = kind in ("revolute", "prismatic")
+        return JointInfo(name, kind, str(parent.get("link")), str(child.get("link")),
+                         _limit(limit, "lower", 0.0, where) if bounded else -math.inf,
+                         _limit(limit, "upper", 0.0, where) if bounded else math.inf,
+                         _limit(limit, "velocity", math.inf, where), _limit(limit, "effort", math.inf, where))
+
+    def joints(self) -> tuple[JointInfo, ...]:
+        """The URDF's joints in file order."""
+        return self._joints
+
+    def chain_to(self, link: str) -> tuple[JointInfo, ...]:
+        """Joints from the root link to ``link``, root first."""
+        if link not in self.links:
+            raise ModelError(f"URDF {self.where} has no link {link!r}; links: {', '.join(sorted(self.links))}")
+        parent_of = {j.child: j for j in self._joints}
+        chain: list[JointInfo] = []
+        while link in parent_of:
+            chain.append(parent_of[link])
+            link = parent_of[link].parent
+        return tuple(reversed(chain))
+
+    @property
+    def root(self) -> str:
+        """The link no joint has as child."""
+        children = {j.child for j in self._joints}
+        roots = [link for link in self.links if link not in children]
+        if len(roots) != 1:
+            raise ModelError(f"URDF {self.where}: expected one root link, found {roots}")
+        return roots[0]
 
     @classmethod
     def load(cls, path: str | Path) -> UrdfModel:

@@ -1,7 +1,7 @@
 """MuJoCo plant of the paper's simulated slave side (sec. IV-A), built from the same arm models.
 
-- :mod:`hsc.sim.urdf` reads the URDF files that Pinocchio reads;
-- :mod:`hsc.sim.mjcf` turns a :class:`~hsc.layout.SceneLayout` and those URDFs into one MJCF;
+- :mod:`hsc.sim.mjcf` turns a :class:`~hsc.layout.SceneLayout` and the URDF files Pinocchio reads
+  (imported by MuJoCo's own URDF reader, :mod:`hsc.urdf_model`) into one :class:`mujoco.MjSpec`;
 - :mod:`hsc.sim.scene` compiles it, sets the servo gains and indexes the MuJoCo ids;
 - :mod:`hsc.sim.plant` is the velocity-controlled plant (:class:`Plant`, :class:`PlantState`);
 - :mod:`hsc.sim.contacts` counts ground-truth A-B collision events;

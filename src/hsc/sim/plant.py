@@ -16,7 +16,7 @@ The paper's slave side is simulated in V-REP with "velocity-controlled manipulat
    :class:`PlantState` is returned.
 
 The arms are the Pinocchio models of :class:`hsc.Arm` (``DualArmSystem.arm_a/arm_b``) and the
-MuJoCo scene is generated from the same URDF files (:mod:`hsc.sim.mjcf`); at construction the
+MuJoCo scene is built from the same URDF files (:mod:`hsc.sim.mjcf`, MuJoCo's URDF import); at construction the
 plant checks that both give the same tool poses, so controller and plant cannot drift apart.
 All poses are in the world frame (z up, floor z = 0, belt along x), SI units.
 """
@@ -121,7 +121,8 @@ class Plant:
         self.arm_a: Arm = system.arm_a
         self.arm_b: Arm = system.arm_b
         assert system.layout is not None
-        self.scene: Scene = build_scene(system.layout, rates=self.rates, gains=self.gains, intrinsics=intrinsics)
+        self.scene: Scene = build_scene(system.layout, rates=self.rates, gains=self.gains, intrinsics=intrinsics,
+                                        urdfs=(self.arm_a.urdf, self.arm_b.urdf))
         self.model: mujoco.MjModel = self.scene.model
         self.data: mujoco.MjData = mujoco.MjData(self.model)
         self._pairs = ((self.arm_a, self.scene.arm_a), (self.arm_b, self.scene.arm_b))

@@ -27,8 +27,9 @@ from hsc.sim.mjcf import (
     OBJECT_PREFIX,
     ArmSpec,
     arm_spec,
-    scene_xml,
+    scene_spec,
 )
+from hsc.urdf_model import UrdfModel
 from hsc.vision import CameraIntrinsics
 
 OWNER_NONE, OWNER_A, OWNER_B = 0, 1, 2
@@ -74,7 +75,10 @@ class ObjectIndex:
 
 @dataclass(frozen=True)
 class Scene:
-    """Everything built from a layout: ``xml`` (MJCF), ``model``, ids and the servo gains."""
+    """Everything built from a layout: ``model``, ids and the servo gains; ``spec`` is the MjSpec it
+    was compiled from (the exact plant) and ``xml`` MuJoCo's MJCF export of it (numbers rounded to 6
+    significant digits by MuJoCo's writer: for reading and for tools, a recompiled copy is close to,
+    not bit-equal with, ``model``)."""
 
     layout: SceneLayout
     xml: str
@@ -91,6 +95,7 @@ class Scene:
     # number of A-B contacts, and of cube contacts per gripper joint of A (order of arm_a.gripper_geoms)
     ab_contact_adr: int = -1
     grip_contact_adr: tuple[int, ...] = ()
+    spec: mujoco.MjSpec | None = None
 
 
 def _subtree_geoms(model: mujoco.MjModel, body: int) -> np.ndarray:
@@ -108,7 +113,7 @@ def _arm_index(model: mujoco.MjModel, spec: ArmSpec) -> ArmIndex:
     gripper_j = [_id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{p}/{j.name}") for j in spec.gripper]
     gripper_t = [_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{p}/{j.name}/target") for j in spec.gripper]
     gripper_geoms = tuple(_subtree_geoms(model, int(model.jnt_bodyid[j])) for j in gripper_j)
-    root = _id(model, mujoco.mjtObj.mjOBJ_BODY, f"{p}/{spec.robot.root}")
+    root = _id(model, mujoco.mjtObj.mjOBJ_BODY, f"{p}/{spec.root}")
     return ArmIndex(
         spec=spec,
         qpos=np.array([model.jnt_qposadr[j] for j in jids], dtype=int),
@@ -145,9 +150,9 @@ def set_arm_configuration(model: mujoco.MjModel, data: mujoco.MjData, index: Arm
         data.act[index.gripper_act[k]] = value
 
 
-def _compile(xml: str) -> mujoco.MjModel:
+def _compile(spec: mujoco.MjSpec) -> mujoco.MjModel:
     try:
-        return mujoco.MjModel.from_xml_string(xml)
+        return spec.compile()
     except ValueError as exc:
         raise ModelError(f"MuJoCo cannot compile the generated scene: {exc}") from exc
 
@@ -163,23 +168,39 @@ def _joint_inertia(model: mujoco.MjModel, arms: tuple[ArmIndex, ArmIndex]) -> di
             for index in arms for j, dof in zip(index.spec.chain, index.dof, strict=True)}
 
 
+def _set_gains(spec: mujoco.MjSpec, kp: dict[str, float], kv: dict[str, float]) -> None:
+    """The servo gains of every arm joint (``"A/joint1"``) into the actuators of ``spec``."""
+    for name in kp:
+        target, feedforward = spec.actuator(f"{name}/target"), spec.actuator(f"{name}/feedforward")
+        target.gainprm[0] = kp[name]
+        target.biasprm[1] = -kp[name]
+        feedforward.gainprm[0] = kv[name]
+        feedforward.biasprm[2] = -kv[name]
+
+
 def build_scene(layout: SceneLayout, *, rates: SimRates | None = None, gains: ServoGains | None = None,
-                intrinsics: CameraIntrinsics | None = None) -> Scene:
-    """Generate, compile and index the MuJoCo scene of a layout (two passes, module docstring)."""
+                intrinsics: CameraIntrinsics | None = None,
+                urdfs: tuple[UrdfModel | None, UrdfModel | None] = (None, None),
+                grasped: str = "cube") -> Scene:
+    """Generate, compile and index the MuJoCo scene of a layout (two passes, module docstring).
+
+    ``urdfs``: the arms' already loaded URDF models (``Arm.urdf``), else the layout's files are read;
+    ``grasped``: the layout object arm A grasps."""
     rates = rates or SimRates()
     gains = gains or ServoGains()
     intrinsics = intrinsics or CameraIntrinsics()
-    if "cube" not in layout.objects:
-        raise LayoutError("the MuJoCo plant needs an object named 'cube' (the object arm A grasps)")
-    specs = (arm_spec(layout.arm_a, ARM_PREFIXES[0]), arm_spec(layout.arm_b, ARM_PREFIXES[1]))
-    first = _compile(scene_xml(layout, specs, rates=rates, gains=gains, intrinsics=intrinsics))
+    if grasped not in layout.objects:
+        raise LayoutError(f"the MuJoCo plant needs the object arm A grasps ({grasped!r}) in the layout")
+    specs = (arm_spec(layout.arm_a, ARM_PREFIXES[0], urdfs[0]), arm_spec(layout.arm_b, ARM_PREFIXES[1], urdfs[1]))
+    spec = scene_spec(layout, specs, rates=rates, gains=gains, intrinsics=intrinsics, grasped=grasped)
+    first = _compile(spec)
     inertia = _joint_inertia(first, (_arm_index(first, specs[0]), _arm_index(first, specs[1])))
     w, zeta = gains.omega, gains.damping_ratio
     kp = {name: m_ii * w * w for name, m_ii in inertia.items()}
     kv = {name: 2.0 * zeta * m_ii * w for name, m_ii in inertia.items()}
-    xml = scene_xml(layout, specs, rates=rates, gains=gains, intrinsics=intrinsics,
-                    joint_gains={name: (kp[name], kv[name]) for name in kp})
-    model = _compile(xml)
+    _set_gains(spec, kp, kv)
+    model = _compile(spec)
+    xml = spec.to_xml()
     arm_a, arm_b = _arm_index(model, specs[0]), _arm_index(model, specs[1])
     owner = np.full(model.ngeom, OWNER_NONE, dtype=np.int8)
     owner[arm_a.geoms] = OWNER_A
@@ -197,7 +218,7 @@ def build_scene(layout: SceneLayout, *, rates: SimRates | None = None, gains: Se
                  for j in arm_a.spec.gripper)
     return Scene(layout, xml, model, arm_a, arm_b, objects, owner, conveyor,
                  _id(model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME), kp, kv,
-                 _sensor_adr(model, AB_CONTACT_SENSOR), grip)
+                 _sensor_adr(model, AB_CONTACT_SENSOR), grip, spec)
 
 
 def _sensor_adr(model: mujoco.MjModel, name: str) -> int:
