@@ -107,6 +107,9 @@ def test_file_level_problems(tmp_path: Path) -> None:
     two = [r[:3] + [1] + r[4:] for r in rows]
     with pytest.raises(QuestionnaireError, match="must prefer exactly one condition, has 8"):
         read_questionnaire(_write(tmp_path / "b.csv", two))
+    none = [r[:3] + [0] + r[4:] for r in rows]
+    with pytest.raises(QuestionnaireError, match="must prefer exactly one condition, has 0"):
+        read_questionnaire(_write(tmp_path / "b0.csv", none))
     with pytest.raises(QuestionnaireError, match="NASA-TLX needs all six columns"):
         read_questionnaire(_write(tmp_path / "c.csv", [r[:5] for r in rows], HEADER[:5]))
     with pytest.raises(QuestionnaireError, match="unknown column"):

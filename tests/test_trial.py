@@ -392,3 +392,22 @@ def test_bad_inputs() -> None:
     with pytest.raises(hsc.InvalidParameter):
         SimulatedOperator("subject 0", "T")  # type: ignore[arg-type]
     assert isinstance(sample_subject(0), SubjectProfile)
+
+
+def test_task_clock_starts_at_the_operators_first_command(trials: dict[str, TrialResult]) -> None:
+    """completion_time runs from the operator's first commanded handle motion, the same rule in every
+    condition (the end of the visual reaction time for subject 0); completion_time_arm from the arm's
+    first motion, which in S starts at t = 0 with the autonomy's descent (eq 13)."""
+    starts = set()
+    for name, result in trials.items():
+        m = result.metrics
+        if not m["success"]:
+            continue
+        assert m["completion_time"] == pytest.approx(m["duration"] - m["first_command"], abs=1e-9), name
+        assert m["completion_time_arm"] == pytest.approx(m["duration"] - m["first_motion"], abs=1e-9), name
+        assert m["first_motion"] == result.first_motion and m["population"] == "expert"
+        assert m["first_command"] >= result.profile.visual_delay - 0.011, name
+        starts.add(round(m["first_command"], 6))
+        if hsc.Condition.parse(name).shared_control:
+            assert m["first_motion"] == 0.0 and m["completion_time_arm"] > m["completion_time"]
+    assert len(starts) == 1  # the same start in every condition for one subject
