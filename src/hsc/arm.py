@@ -72,6 +72,9 @@ class Arm:
         self._flange_id = self._frame_id(flange_frame) if flange_frame else None
         self.sphere_model = spheres
         self.urdf: UrdfModel | None = None
+        # per-joint command limits [rad/s^2], [rad/s^3] from the layout's joint_limits (None: ControlParams')
+        self.acceleration_max: np.ndarray | None = None
+        self.jerk_max: np.ndarray | None = None
         self.environment_auto_excluded: dict[str, int] = {}  # link -> spheres left out of h_E (hsc.floor_contact)
         self.sphere_coverage: dict[str, LinkCoverage] = {}
         self._attach_spheres(spheres, environment_exclude_links)
@@ -84,7 +87,8 @@ class Arm:
                   flange_frame: str | None = None, locked_joints: dict[str, float] | None = None,
                   sphere_spacing: float = 1.0, default_link_radius: float = 0.05,
                   sphere_resolution: float = 0.03, coverage_tolerance: float = COVERAGE_TOLERANCE,
-                  environment_exclude_links: tuple[str, ...] = ()) -> Arm:
+                  environment_exclude_links: tuple[str, ...] = (),
+                  joint_limits: dict[str, dict[str, float]] | None = None) -> Arm:
         """Load any serial arm from a URDF file.
 
         Args:
@@ -104,6 +108,8 @@ class Arm:
             environment_exclude_links: links whose spheres are left out of the environment cost
                 (e.g. fingers that must touch what lies on the belt). Base-link spheres never
                 enter it: they cannot move.
+            joint_limits: per joint ``{"velocity": .., "effort": ..}`` [rad/s or m/s, N m or N]
+                replacing the URDF's (or supplying them where the URDF has none).
         """
         path = Path(path)
         urdf = UrdfModel.load(path)
@@ -112,6 +118,8 @@ class Arm:
         except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
             raise ModelError(f"Pinocchio cannot build a model from {path}: {exc}") from exc
         model = _reduce_to_tool_chain(full, tool_frame, locked_joints or {}, str(path))
+        _override_limits(model, joint_limits or {}, str(path))
+        rate_limits = _rate_limits(model, joint_limits or {})
         _check_serial(model, str(path))
         if base_pose is None:
             base_pose = np.eye(4)
@@ -127,6 +135,7 @@ class Arm:
                   T_world_base=base_pose, flange_frame=flange_frame,
                   environment_exclude_links=tuple(environment_exclude_links))
         arm.urdf = urdf
+        arm.acceleration_max, arm.jerk_max = rate_limits
         if missing_modules("sim"):  # the geometry reader is MuJoCo's ([sim] extra)
             log.info("arm %s: sphere coverage not checked (needs %s)", arm.name, install_hint("sim"))
         else:
@@ -295,6 +304,30 @@ def _reduce_to_tool_chain(model: pin.Model, tool_frame: str, locked: dict[str, f
     return pin.buildReducedModel(model, to_lock, q_ref)
 
 
+def _override_limits(model: pin.Model, limits: dict[str, dict[str, float]], where: str) -> None:
+    """Velocity and effort limits of the layout into the model (joints off the chain are ignored:
+    they are the plant's, hsc.sim.mjcf)."""
+    for name, values in limits.items():
+        if not model.existJointName(name):
+            continue
+        j = model.getJointId(name)
+        for key, vector in (("velocity", "velocityLimit"), ("effort", "effortLimit")):
+            if key in values:
+                array = getattr(model, vector).copy()
+                array[model.idx_vs[j]] = float(values[key])
+                setattr(model, vector, array)
+
+
+def _rate_limits(model: pin.Model, limits: dict[str, dict[str, float]]) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(acceleration, jerk) (n,) when ``limits`` give them for every joint of the chain, else None."""
+    names = [model.names[j] for j in range(1, model.njoints)]
+    out: list[np.ndarray | None] = []
+    for key in ("acceleration", "jerk"):
+        values = [limits.get(name, {}).get(key) for name in names]
+        out.append(np.array(values, dtype=float) if all(v is not None for v in values) else None)
+    return out[0], out[1]
+
+
 def _check_serial(model: pin.Model, where: str) -> None:
     if model.nv == 0:
         raise ModelError(f"{where}: the chain to the tool frame has no moving joint")
@@ -312,7 +345,8 @@ def _check_serial(model: pin.Model, where: str) -> None:
         if not (np.isfinite(lo[i]) and np.isfinite(hi[i]) and lo[i] < hi[i]):
             raise ModelError(f"{where}: joint {name!r} needs finite limits lower < upper, got {lo[i]}, {hi[i]}")
         if not (np.isfinite(vel[i]) and vel[i] > 0):
-            raise ModelError(f"{where}: joint {name!r} needs a velocity limit > 0, got {vel[i]}")
+            hint = "joint_limits = { " + name + " = { velocity = ... } } in the layout's arm table"
+            raise ModelError(f"{where}: joint {name!r} needs a velocity limit > 0, got {vel[i]} (give it: {hint})")
 
 
 def _place_base(model: pin.Model, T_world_base: np.ndarray) -> None:

@@ -14,7 +14,7 @@ import numpy as np
 from hsc.errors import HscError
 from hsc.params import SystemParams
 from hsc.population import POPULATION_TRIAL_FN, POPULATIONS
-from hsc.system import paper_system
+from hsc.system import DualArmSystem, paper_system
 
 
 def _floats(text: str) -> np.ndarray:
@@ -67,6 +67,31 @@ def _cmd_spheres(args: argparse.Namespace) -> int:
     return 0
 
 
+def _layout_system(layout: str, params: SystemParams | None) -> DualArmSystem:
+    """The cell of ``--layout`` with ``params`` (default: the study's), checked for a trial."""
+    from hsc.layout import check_trial_layout
+    from hsc.trial import STUDY_PARAMS
+
+    system = paper_system(params or STUDY_PARAMS, layout=layout)
+    assert system.layout is not None
+    check_trial_layout(system.layout, system.arm_a.dof, system.arm_b.dof)
+    return system
+
+
+def _cmd_layout_init(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from hsc.layout_init import ArmChoice, write_cell
+
+    if (args.arm_b is None) != (args.tool_b is None):
+        print("hsc layout init: error: --arm-b and --tool-b go together", file=sys.stderr)
+        return 2
+    arm_b = ArmChoice(Path(args.arm_b), args.tool_b) if args.arm_b else None
+    out = write_cell(ArmChoice(Path(args.arm_a), args.tool_a), Path(args.out), arm_b)
+    print(f"wrote {out} (bases, home and objects placed; edit it, then: hsc trial --layout {out})")
+    return 0
+
+
 def _cmd_trial(args: argparse.Namespace) -> int:
     import math
     import shutil
@@ -97,6 +122,7 @@ def _cmd_trial(args: argparse.Namespace) -> int:
         print("hsc trial: error: --perceive-a needs --vision ideal, tag or blob", file=sys.stderr)
         return 2
     params = SystemParams.load(args.params) if args.params else None
+    system = _layout_system(args.layout, params) if args.layout else None  # a bad cell is refused here
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         print(f"hsc trial: error: --out {out} exists and is not a folder", file=sys.stderr)
@@ -121,7 +147,8 @@ def _cmd_trial(args: argparse.Namespace) -> int:
 
             objects = SimVision(args.vision, CameraTiming(args.camera_hz, args.camera_latency),
                                 perceive_a=args.perceive_a).source
-        result = run_trial(args.condition, subject=args.subject, seed=args.seed, params=params,
+        result = run_trial(args.condition, subject=args.subject, seed=args.seed, system=system,
+                           params=None if system is not None else params,
                            timeout=args.timeout, frame_callback=recorder, objects=objects,
                            population=args.population)
         write_series(result.series, work, result.file_metadata())
@@ -307,7 +334,7 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
     config = TeleopConfig(condition=args.condition, params=params, rates=SimRates(control_hz=args.control_hz),
                           watchdog_timeout=args.watchdog_timeout, stop_b_on_loss=args.stop_b_on_loss,
                           subject=args.subject, seed=args.seed)
-    session = TeleopSession(config)
+    session = TeleopSession(config, _layout_system(args.layout, params) if args.layout else None)
     app = TeleopApp(session, host=host, port=args.port, params_dir=params_dir, token=not args.no_token,
                     params_file=time.strftime("teleop-%Y%m%d-%H%M%S.toml"),
                     camera_image=False if args.no_camera else None, spacemouse=args.spacemouse)
@@ -459,6 +486,18 @@ def build_parser() -> argparse.ArgumentParser:
     spheres.add_argument("--resolution", type=float, default=0.03,
                          help="mesh fit: largest reach of a sphere beyond the surface [m] (default 0.03)")
     spheres.set_defaults(func=_cmd_spheres)
+    layout = sub.add_parser("layout", help="scene layout files (docs/scene-layout.md)")
+    layout_sub = layout.add_subparsers(dest="layout_command", required=True)
+    init = layout_sub.add_parser("init", help="write a starting cell for two arms: bases placed, home found by IK, "
+                                 "objects in reach", epilog="example:\n  hsc layout init --arm-a ur5.urdf --tool-a "
+                                 "tool0 --out cell.toml", formatter_class=argparse.RawDescriptionHelpFormatter)
+    init.add_argument("--arm-a", required=True, metavar="URDF", help="arm A (teleoperated, grasps the cube)")
+    init.add_argument("--tool-a", required=True, metavar="FRAME", help="A's tool frame (between the fingers)")
+    init.add_argument("--arm-b", metavar="URDF", help="arm B (autonomous, carries the camera; default the "
+                      "paper's Viper 650 with its camera)")
+    init.add_argument("--tool-b", metavar="FRAME", help="B's tool frame (the camera: z forward)")
+    init.add_argument("--out", required=True, metavar="FILE", help="layout TOML to write (not overwritten)")
+    init.set_defaults(func=_cmd_layout_init)
     trial = sub.add_parser("trial", help="run one simulated trial headless and write its outputs")
     trial.add_argument("--condition", default="SHR", help="SHR, SH, SR, S, THR, TH, TR or T (default SHR)")
     trial.add_argument("--subject", type=int, default=0, help="simulated participant number (default 0)")
@@ -466,6 +505,7 @@ def build_parser() -> argparse.ArgumentParser:
     trial.add_argument("--out", default="out/trial", help="output folder (default out/trial)")
     trial.add_argument("--timeout", type=float, default=120.0, help="simulated seconds before giving up")
     trial.add_argument("--params", help="parameter TOML file")
+    trial.add_argument("--layout", help="scene layout TOML (default: the paper scene; hsc layout init writes one)")
     trial.add_argument("--video", action="store_true", help="also write an MP4 (needs an OpenGL backend)")
     trial.add_argument("--mcap", action="store_true",
                        help="also write the series as a rosbag2/MCAP log with ROS 2 message types (extra [mcap])")
@@ -544,6 +584,7 @@ def build_parser() -> argparse.ArgumentParser:
     teleop.add_argument("--no-token", action="store_true",
                         help="serve without the access token (loopback only; Origin and Host are still checked)")
     teleop.add_argument("--params", help="parameter TOML file to start from (only read)")
+    teleop.add_argument("--layout", help="scene layout TOML (default: the paper scene; hsc layout init writes one)")
     teleop.add_argument("--params-dir", metavar="DIR",
                         help="folder the page saves parameter files into, new files only (default ./params)")
     teleop.add_argument("--ghost", action="store_true", help="start with the simulated operator driving")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +50,10 @@ class ArmLayout:
     T_world_base: np.ndarray  # (4, 4)
     environment_exclude_links: tuple[str, ...]
     locked_joints: dict[str, float]
+    # per joint {"velocity": [rad/s or m/s], "effort": [N m or N]}, replacing or supplying the URDF's, and
+    # {"acceleration": [rad/s^2], "jerk": [rad/s^3]} of the command (replacing ControlParams' lists when
+    # every chain joint has them)
+    joint_limits: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -73,20 +77,24 @@ class SceneLayout:
     objects: dict[str, SceneObject]
     configurations: dict[str, tuple[np.ndarray, np.ndarray]]
     raw: dict[str, Any]
+    grasp_object: str = "cube"  # [roles] grasp: the object arm A grasps
+    target_object: str = "parallelepiped"  # [roles] target: the object arm B keeps in view
 
 
 # The keys each table may hold: anything else is a typo (``base_rpi``) and refused, as in parameter files.
-TOP_KEYS = frozenset({"name", "arm_a", "arm_b", "obstacle", "object", "configuration",
+TOP_KEYS = frozenset({"name", "arm_a", "arm_b", "obstacle", "object", "configuration", "roles",
                       "camera"})  # [camera.<name>]: fixed cameras (hsc.sim.scene_cameras)
 ARM_KEYS = frozenset({"urdf", "spheres", "tool_frame", "flange_frame", "base_xyz", "base_rpy",
-                      "environment_exclude_links", "locked_joints"})
+                      "environment_exclude_links", "locked_joints", "joint_limits"})
+ROLE_KEYS = frozenset({"grasp", "target"})
+JOINT_LIMIT_KEYS = frozenset({"velocity", "effort", "acceleration", "jerk"})
 OBSTACLE_KEYS = {"plane": frozenset({"type", "name", "point", "normal"}),
                  "box": frozenset({"type", "name", "centre", "half_extents", "rpy"})}
 OBJECT_KEYS = frozenset({"size", "position", "mass", "friction"})
 CONFIGURATION_KEYS = frozenset({"q_a", "q_b"})
 
 # What a trial (hsc trial, hsc study, hsc teleop) needs of a layout besides the arms
-TRIAL_OBJECTS = ("cube", "parallelepiped")  # A's object to grasp, B's target to keep in view
+TRIAL_OBJECTS = ("cube", "parallelepiped")  # default roles: A's object to grasp, B's target to keep in view
 TRIAL_CONFIGURATION = "home"  # the start of every trial
 
 
@@ -139,6 +147,7 @@ def _arm(data: Any, where: str, folder: Path) -> ArmLayout:
         raise LayoutError(f"{where}.locked_joints must map joint names to numbers")
     return ArmLayout(
         urdf=_resolve(str(_string(data, "urdf", where)), folder, where),
+        joint_limits=_joint_limits(data.get("joint_limits", {}), f"{where}.joint_limits"),
         spheres=_resolve(spheres, folder, where) if spheres else None,
         tool_frame=str(_string(data, "tool_frame", where)),
         flange_frame=_string(data, "flange_frame", where, required=False),
@@ -147,6 +156,42 @@ def _arm(data: Any, where: str, folder: Path) -> ArmLayout:
         environment_exclude_links=tuple(exclude),
         locked_joints={str(k): float(v) for k, v in locked.items()},
     )
+
+
+def _joint_limits(data: Any, where: str) -> dict[str, dict[str, float]]:
+    """``{joint = {velocity = .., effort = ..}}``: numbers > 0 per joint (docs/scene-layout.md)."""
+    if not isinstance(data, dict):
+        raise LayoutError(f"{where} must map joint names to tables {{velocity = .., effort = ..}}")
+    out = {}
+    for joint, limits in data.items():
+        if not isinstance(limits, dict):
+            raise LayoutError(f"{where}.{joint} must be a table {{velocity = .., effort = ..}}")
+        _check_keys(limits, JOINT_LIMIT_KEYS, f"{where}.{joint}")
+        for key, value in limits.items():
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (number and math.isfinite(value) and value > 0):
+                raise LayoutError(f"{where}.{joint}.{key} must be a number > 0, got {value!r}")
+        out[str(joint)] = {str(k): float(v) for k, v in limits.items()}
+    return out
+
+
+def _roles(data: Any, objects: dict[str, SceneObject]) -> tuple[str, str]:
+    """The objects of ``[roles]`` (grasp, target); the paper's names when absent."""
+    if not isinstance(data, dict):
+        raise LayoutError("roles must be a table: [roles] grasp = \"NAME\", target = \"NAME\"")
+    _check_keys(data, ROLE_KEYS, "[roles]")
+    names = []
+    for key, default in zip(("grasp", "target"), TRIAL_OBJECTS, strict=True):
+        name = data.get(key, default)
+        if not isinstance(name, str) or not name:
+            raise LayoutError(f"roles.{key} must be an object name, got {name!r}")
+        if key in data and name not in objects:
+            raise LayoutError(f"roles.{key} = {name!r} names no [object.{name}]; objects: "
+                              f"{', '.join(objects) or 'none'}")
+        names.append(name)
+    if names[0] == names[1]:
+        raise LayoutError(f"roles: grasp and target must be different objects, both are {names[0]!r}")
+    return names[0], names[1]
 
 
 def _obstacle(data: Any, k: int) -> Obstacle:
@@ -183,7 +228,7 @@ def _object(name: str, data: Any) -> SceneObject:
 
 # keys a layout may omit, so an override may add them
 _OPTIONAL_KEYS = {"base_rpy", "spheres", "flange_frame", "environment_exclude_links", "locked_joints",
-                  "rpy", "mass", "friction", "name"}
+                  "rpy", "mass", "friction", "name", "joint_limits", "roles", "grasp", "target"}
 
 
 def apply_overrides(raw: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
@@ -227,23 +272,30 @@ def parse_layout(raw: dict[str, Any], folder: Path, source: Path | None = None) 
         _check_keys(entry, CONFIGURATION_KEYS, where)
         configurations[name] = (_vector(entry, "q_a", len(entry["q_a"]), where),
                                 _vector(entry, "q_b", len(entry["q_b"]), where))
+    objects = {name: _object(name, o) for name, o in objects_raw.items()}
+    grasp, target = _roles(raw.get("roles", {}), objects)
     return SceneLayout(
+        grasp_object=grasp,
+        target_object=target,
         name=str(raw.get("name", "scene")),
         source=source,
         arm_a=_arm(raw.get("arm_a"), "arm_a", folder),
         arm_b=_arm(raw.get("arm_b"), "arm_b", folder),
         environment=Environment(tuple(_obstacle(o, k) for k, o in enumerate(obstacles))),
-        objects={name: _object(name, o) for name, o in objects_raw.items()},
+        objects=objects,
         configurations=configurations,
         raw=raw,
     )
 
 
 def check_trial_layout(layout: SceneLayout, dof_a: int, dof_b: int) -> None:
-    """LayoutError unless ``layout`` has what a trial needs: the objects of :data:`TRIAL_OBJECTS`,
-    the configuration :data:`TRIAL_CONFIGURATION`, and every configuration sized to the arms
-    (``dof_a``, ``dof_b`` joints). Run at start-up so a study does not fail every trial."""
-    problems = [f"no [object.{name}]" for name in TRIAL_OBJECTS if name not in layout.objects]
+    """LayoutError unless ``layout`` has what a trial needs: the objects of its roles (``[roles]``
+    grasp and target, by default those of :data:`TRIAL_OBJECTS`), the configuration
+    :data:`TRIAL_CONFIGURATION`, and every configuration sized to the arms (``dof_a``, ``dof_b``
+    joints). Run at start-up so a study does not fail every trial."""
+    roles = ((layout.grasp_object, "grasped", "grasp"), (layout.target_object, "target", "target"))
+    problems = [f"no [object.{name}] (the {role} object; name another in [roles] {key})"
+                for name, role, key in roles if name not in layout.objects]
     if TRIAL_CONFIGURATION not in layout.configurations:
         problems.append(f"no [configuration.{TRIAL_CONFIGURATION}]")
     for name, (q_a, q_b) in layout.configurations.items():

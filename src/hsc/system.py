@@ -46,7 +46,8 @@ def arm_from_layout(layout: ArmLayout, name: str) -> Arm:
     return Arm.from_urdf(layout.urdf, tool_frame=layout.tool_frame, base_pose=layout.T_world_base,
                          spheres=layout.spheres, name=name, flange_frame=layout.flange_frame,
                          locked_joints=layout.locked_joints,
-                         environment_exclude_links=layout.environment_exclude_links)
+                         environment_exclude_links=layout.environment_exclude_links,
+                         joint_limits=layout.joint_limits)
 
 
 def system_from_layout(layout: SceneLayout, params: SystemParams | None = None) -> DualArmSystem:

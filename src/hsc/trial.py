@@ -145,7 +145,7 @@ def param_hash(params: SystemParams, system: DualArmSystem, rates: SimRates) -> 
 def _cube_size(system: DualArmSystem) -> float:
     """Smallest edge [m] of the layout's cube (0.05 m in the paper scene)."""
     objects = system.layout.objects if system.layout is not None else {}
-    cube = objects.get("cube")
+    cube = objects.get(system.layout.grasp_object) if system.layout is not None else None
     return float(np.min(cube.size)) if cube is not None else 0.05
 
 
@@ -168,9 +168,9 @@ def make_participant(system: DualArmSystem, condition: Condition, subject: int, 
     order); a novice's interface map uses the master frame it believes in (the true one turned
     toward its line of sight by the part of the view angle it does not compensate)."""
     if cube_position is None:
-        if system.layout is None or "cube" not in system.layout.objects:
-            raise LayoutError("the simulated participant needs a layout with a 'cube' object")
-        cube_position = system.layout.objects["cube"].position
+        if system.layout is None or system.layout.grasp_object not in system.layout.objects:
+            raise LayoutError("the simulated participant needs a layout with the object A grasps ([roles] grasp)")
+        cube_position = system.layout.objects[system.layout.grasp_object].position
     line_of_sight = _line_of_sight(system, cube_position)
     if position is None:
         position = 1 if population == "expert" else study_position(subject, condition.name)
@@ -234,8 +234,8 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
 
     controller = SharedController(system, cond, control_period=rates.control_dt)
     probe = Plant(system, rates)
-    if "parallelepiped" not in probe.state().object_poses:
-        raise LayoutError("run_trial needs the layout objects 'cube' (A's object) and 'parallelepiped' (B's target)")
+    if probe.state().T_world_parallelepiped is None:
+        raise LayoutError("run_trial needs the layout's objects of [roles]: grasp (A's object) and target (B's)")
     operator = make_participant(system, cond, subject, seed, rates, controller.device,
                                 probe.state().T_world_cube[:3, 3], population=population, position=position)
     cell = SimulatedCell(system, rates, controller.device, operator, plant=probe)

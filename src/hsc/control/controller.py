@@ -133,6 +133,9 @@ class SharedController:
         if p.limit_joint_rates:
             for name, arm, acc, jerk in (("a", system.arm_a, p.acceleration_limit_a, p.jerk_limit_a),
                                          ("b", system.arm_b, p.acceleration_limit_b, p.jerk_limit_b)):
+                # a layout's per-joint figures (joint_limits, docs/scene-layout.md) describe that robot
+                acc = tuple(arm.acceleration_max) if arm.acceleration_max is not None else acc
+                jerk = tuple(arm.jerk_max) if arm.jerk_max is not None else jerk
                 if len(acc) != arm.dof or len(jerk) != arm.dof:
                     raise InvalidParameter(f"ControlParams.acceleration_limit_{name} and jerk_limit_{name} need "
                                            f"{arm.dof} values (arm {name.upper()}'s joints), got {len(acc)} and "

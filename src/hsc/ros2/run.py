@@ -164,7 +164,7 @@ def _run(args: Any) -> int:
 
                 if system.layout is None:
                     raise InvalidParameter("--objects layout needs a scene layout (--layout)")
-                objects = LayoutObjects(system.layout)
+                objects = LayoutObjects(system.layout, system.layout.grasp_object, system.layout.target_object)
             elif getattr(args, "vision", "truth") == "tag":
                 objects = _camera_objects(system, robot_b, node, wait, ros_options)
             elif getattr(args, "vision", "truth") != "truth":

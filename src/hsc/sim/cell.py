@@ -56,7 +56,9 @@ class SimulatedCell:
         self.hub = PlantHub(self.plant, state, self.clock)
         self.robot_a = PlantArm(self.hub, "a")
         self.robot_b = PlantArm(self.hub, "b")
-        self.objects = PlantObjects(self.hub)
+        layout = self.plant.system.layout
+        self.objects = PlantObjects(self.hub, layout.grasp_object, layout.target_object) if layout is not None \
+            else PlantObjects(self.hub)
         self.master = MasterDevice(profile or system.params.device_profile())
         self.device = SimulatedMaster(self.master, self.clock, participant)
         self.participant: SimulatedOperator | None = participant

@@ -56,7 +56,9 @@ class PlantState:
     ground truth of MuJoCo (module :mod:`hsc.sim.contacts`): ``new_ab_contacts`` A-B collision
     events started during this period, ``ab_contact_events`` since ``reset``, ``ab_in_contact``
     whether A and B touch at the end of the period and ``ab_contact_bodies`` which bodies.
-    Cube: ``cube_lifted_height`` [m] is its centre height above its resting (layout) height,
+    "Cube" is the object A grasps and "parallelepiped" B's target: the layout's ``[roles]``
+    (those names in the paper scene). Cube: ``cube_lifted_height`` [m] is its centre height above
+    its resting (layout) height,
     ``cube_clearance`` [m] the height of its lowest corner above the belt top, ``cube_in_gripper``
     whether it touches both fingers.
     """
@@ -122,13 +124,16 @@ class Plant:
         self.arm_b: Arm = system.arm_b
         assert system.layout is not None
         self.scene: Scene = build_scene(system.layout, rates=self.rates, gains=self.gains, intrinsics=intrinsics,
-                                        urdfs=(self.arm_a.urdf, self.arm_b.urdf))
+                                        urdfs=(self.arm_a.urdf, self.arm_b.urdf),
+                                        grasped=system.layout.grasp_object)
         self.model: mujoco.MjModel = self.scene.model
         self.data: mujoco.MjData = mujoco.MjData(self.model)
         self._pairs = ((self.arm_a, self.scene.arm_a), (self.arm_b, self.scene.arm_b))
         for arm, index in self._pairs:
             _check_same_arm(arm, index)
-        self._cube: ObjectIndex = self.scene.objects["cube"]
+        # the layout's roles ([roles]): the object A grasps ("cube" fields of PlantState) and B's target
+        self._grasp, self._target = system.layout.grasp_object, system.layout.target_object
+        self._cube: ObjectIndex = self.scene.objects[self._grasp]
         self._belt_top = self._support_height()
         if isinstance(contact_merge_time, bool) or not isinstance(contact_merge_time, int | float) or not (
                 math.isfinite(contact_merge_time) and contact_merge_time >= 0):
@@ -373,7 +378,7 @@ class Plant:
         for a in (qpos, qvel, act, T):
             a.flags.writeable = False
         poses = dict(zip(self._object_names, T, strict=True))
-        T_cube = poses["cube"]
+        T_cube = poses[self._grasp]
         r0, r1, r2, z = T_cube[2].tolist()
         hx, hy, hz = self._cube_half
         lowest = z - (abs(r0) * hx + abs(r1) * hy + abs(r2) * hz)  # lowest corner: z - |R_z,:| . half size
@@ -396,7 +401,7 @@ class Plant:
             q_a=qpos[:na], q_b=qpos[na:na + nb],
             qdot_a=qvel[:na], qdot_b=qvel[na:],
             q_ref_a=act[:na], q_ref_b=act[na:],
-            T_world_cube=T_cube, T_world_parallelepiped=poses.get("parallelepiped"),
+            T_world_cube=T_cube, T_world_parallelepiped=poses.get(self._target),
             object_poses=poses,
             gripper_opening=float(sum(qpos[na + nb:].tolist())),
             gripper_closed=self._gripper_closed,

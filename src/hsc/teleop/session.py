@@ -172,8 +172,8 @@ class TeleopSession:
         self.config = config or TeleopConfig()
         params = self.config.params or (system.params if system is not None else STUDY_PARAMS)
         base = system if system is not None else paper_system(params)
-        if base.layout is None or not {"cube", "parallelepiped"} <= set(base.layout.objects):
-            raise LayoutError("hsc teleop needs a layout with the objects 'cube' and 'parallelepiped'")
+        if base.layout is None or not {base.layout.grasp_object, base.layout.target_object} <= set(base.layout.objects):
+            raise LayoutError("hsc teleop needs a layout with the objects of its [roles] (grasp and target)")
         self.rates = self.config.rates
         self.mapping = self.config.mapping
         self.tuning = Tuning(params)
