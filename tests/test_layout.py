@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import hsc
+from hsc.errors import LayoutError
 from hsc.layout import PAPER_LAYOUT
 
 
@@ -127,3 +128,68 @@ def test_paper_layout_is_trial_ready(system):
     check_trial_layout(system.layout, 6, 6)
     with pytest.raises(hsc.LayoutError, match="q_b has 6 entries, the arm has 7"):
         check_trial_layout(system.layout, 6, 7)
+
+
+# --- roles and joint limits (issue: any vendor robot end to end) ---------------------------------
+
+def _paper_raw() -> dict:
+    import tomllib
+
+    from hsc.layout import PAPER_LAYOUT
+
+    return tomllib.loads(PAPER_LAYOUT.read_text())
+
+
+def test_roles_name_the_grasped_object_and_the_target() -> None:
+    from hsc.layout import ROBOTS_DIR, check_trial_layout, parse_layout
+
+    raw = _paper_raw()
+    raw["object"] = {"block": raw["object"]["cube"], "post": raw["object"]["parallelepiped"]}
+    with pytest.raises(LayoutError, match=r"no \[object.cube\] \(the grasped object"):
+        check_trial_layout(parse_layout(raw, ROBOTS_DIR), 6, 6)
+    raw["roles"] = {"grasp": "block", "target": "post"}
+    layout = parse_layout(raw, ROBOTS_DIR)
+    assert (layout.grasp_object, layout.target_object) == ("block", "post")
+    check_trial_layout(layout, 6, 6)
+    for bad, match in (({"grasp": "nothing"}, "names no"), ({"grasp": "block", "target": "block"}, "different"),
+                       ({"hold": "block"}, "unknown key")):
+        with pytest.raises(LayoutError, match=match):
+            parse_layout({**raw, "roles": bad}, ROBOTS_DIR)
+
+
+def test_plant_follows_the_roles() -> None:
+    pytest.importorskip("mujoco")
+    from hsc.layout import ROBOTS_DIR, parse_layout
+    from hsc.sim import Plant
+
+    raw = _paper_raw()
+    raw["object"] = {"post": raw["object"]["parallelepiped"], "block": raw["object"]["cube"]}
+    raw["roles"] = {"grasp": "block", "target": "post"}
+    state = Plant(parse_layout(raw, ROBOTS_DIR)).state()
+    np.testing.assert_allclose(state.T_world_cube[:3, 3], raw["object"]["block"]["position"], atol=2e-3)
+    np.testing.assert_allclose(state.T_world_parallelepiped[:3, 3], raw["object"]["post"]["position"], atol=2e-3)
+
+
+def test_joint_limits_replace_the_urdf_velocity_and_effort() -> None:
+    from hsc.layout import ROBOTS_DIR, parse_layout
+    from hsc.system import system_from_layout
+
+    raw = _paper_raw()
+    raw["arm_a"]["joint_limits"] = {"joint1": {"velocity": 0.5, "effort": 40.0}}
+    layout = parse_layout(raw, ROBOTS_DIR)
+    arm = system_from_layout(layout).arm_a
+    assert arm.qdot_max[0] == 0.5 and arm.qdot_max[1] != 0.5
+    assert arm.acceleration_max is None  # not every joint has one: ControlParams' lists apply
+    for bad in ({"joint1": {"velocity": -1.0}}, {"joint1": {"speed": 1.0}}, {"joint1": 2.0}):
+        raw["arm_a"]["joint_limits"] = bad
+        with pytest.raises(LayoutError):
+            parse_layout(raw, ROBOTS_DIR)
+    pytest.importorskip("mujoco")
+    import mujoco
+
+    from hsc.sim.scene import build_scene
+
+    model = build_scene(layout).model
+    j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "A/joint1")
+    a = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "A/joint1/target")
+    assert tuple(model.jnt_actfrcrange[j]) == (-40.0, 40.0) and tuple(model.actuator_ctrlrange[a]) == (-0.5, 0.5)

@@ -341,7 +341,9 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
     if args.ghost:
         session.set_ghost(True)
     app.start()
-    print(f"hsc teleop: condition {session.condition.name}, open {app.url} in a browser (Ctrl-C stops)")
+    layout_name = session.system.layout.name if session.system.layout is not None else "none"
+    print(f"hsc teleop: condition {session.condition.name}, layout {layout_name}, open {app.url} in a browser "
+          "(Ctrl-C stops)")
     try:
         end = None if args.duration is None else time.monotonic() + args.duration
         while end is None or time.monotonic() < end:

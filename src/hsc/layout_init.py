@@ -11,7 +11,8 @@ the paper has them, with ``[roles]`` naming the two. What depends on the arms:
   the belt's centre line (0.15 m clear of its edge).
   Without ``--arm-b`` B is the paper's Viper 650 with its camera at the paper's pose.
 - **home** by inverse kinematics (:mod:`hsc.ik`): A's tool frame 0.15 m above the cube with its z
-  axis pointing down (rotation about the vertical left free); B's tool frame (its camera, z
+  axis pointing down (rotation about the vertical left free; if that is not clear, 0.15-0.2 m
+  back toward A and 0.2-0.3 m up, ``A_HOME_OFFSETS``); B's tool frame (its camera, z
   forward) 0.3 m above the target looking down; each the solution nearest the middle of the
   joint ranges among those with the cost H finite, no term violated and every sphere of the
   arm above the belt top and the floor (20 random restarts, seed 0). The paper's Viper 650 keeps
@@ -47,7 +48,10 @@ CUBE = np.array([-0.05, 0.0, 0.225])  # [m] the paper's cube centre
 TARGET = np.array([0.12, 0.03, 0.26])  # [m] the paper's parallelepiped centre
 SETBACK_SHARES = (0.6, 0.5, 0.4, 0.3)  # base set back from the object by this share of the reach, tried in turn
 MIN_SETBACK = 0.35  # [m] from the belt's centre line
-A_ABOVE, B_ABOVE = 0.15, 0.3  # [m] home: tool frame above the cube / the target
+# [m] home: A's tool frame from the cube (tried in turn: above it, then back toward A and higher, clear of
+# B's camera), B's above the target
+A_HOME_OFFSETS = ((0.0, 0.0, 0.15), (0.0, -0.15, 0.2), (0.0, -0.2, 0.3), (-0.15, -0.2, 0.3))
+B_ABOVE = 0.3
 PAPER_B = {"urdf": "viper650.urdf", "spheres": "viper650_spheres.toml", "tool_frame": "camera_optical",
            "flange_frame": "flange", "base_xyz": [0.2, 0.55, 0.0], "base_rpy": [0.0, 0.0, -math.pi / 2]}
 
@@ -192,8 +196,14 @@ def _find_home(draft: str, folder: Path, paper_b: bool) -> tuple[np.ndarray, np.
         e = system.cost.evaluate_q(q, q_b)
         return bool(math.isfinite(e.value) and not e.any_violated)
 
-    q_a = _home(a, CUBE + [0.0, 0.0, A_ABOVE], clear_a)
-    return q_a, q_b
+    failure: HscError | None = None
+    for offset in A_HOME_OFFSETS:
+        try:
+            return _home(a, CUBE + np.array(offset), clear_a), q_b
+        except HscError as exc:
+            failure = exc
+    assert failure is not None
+    raise failure
 
 
 def write_cell(arm_a: ArmChoice, out: Path, arm_b: ArmChoice | None = None) -> Path:
