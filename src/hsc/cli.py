@@ -491,8 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
     layout = sub.add_parser("layout", help="scene layout files (docs/scene-layout.md)")
     layout_sub = layout.add_subparsers(dest="layout_command", required=True)
     init = layout_sub.add_parser("init", help="write a starting cell for two arms: bases placed, home found by IK, "
-                                 "objects in reach", epilog="example:\n  hsc layout init --arm-a ur5.urdf --tool-a "
-                                 "tool0 --out cell.toml", formatter_class=argparse.RawDescriptionHelpFormatter)
+                                 "objects in reach", epilog=_examples("layout"))
     init.add_argument("--arm-a", required=True, metavar="URDF", help="arm A (teleoperated, grasps the cube)")
     init.add_argument("--tool-a", required=True, metavar="FRAME", help="A's tool frame (between the fingers)")
     init.add_argument("--arm-b", metavar="URDF", help="arm B (autonomous, carries the camera; default the "
@@ -613,12 +612,14 @@ EXAMPLES: dict[str | None, tuple[str, ...]] = {
            "hsc analyze out/study"),
     "cost": ("hsc cost --config pregrasp", "hsc cost --q-a 0,-0.5,0.3,0,0.6,0 --q-b -0.77,0.1,0.4,0,0.3,0 --json"),
     "spheres": ("hsc spheres ur5_robot.urdf --tool tool0 --out ur5_spheres.toml",),
+    "layout": ("hsc layout init --arm-a panda.urdf --tool-a panda_hand_tcp --out cell.toml",),
     "trial": ("hsc trial --condition SHR --subject 0 --seed 0 --out out/trial",
-              "hsc trial --condition TH --subject 3 --timeout 60 --mcap --out out/th3"),
+              "hsc trial --condition TH --subject 3 --timeout 60 --mcap --out out/th3",
+              "hsc trial --layout cell.toml --condition SHR --out out/cell"),
     "study": ("hsc study --subjects 15 --out out/study --workers 2", "hsc study import out/real trials.csv"),
     "analyze": ("hsc analyze out/study", "hsc analyze out/study --out out/report --failed-time exclude"),
     "export": ("hsc export out/study", "hsc export out/study --format parquet --ticks --out out/tables"),
-    "teleop": ("hsc teleop", "hsc teleop --condition SH --ghost"),
+    "teleop": ("hsc teleop", "hsc teleop --condition SH --ghost", "hsc teleop --layout cell.toml"),
     "run": ("hsc run --robot sim --device sim --condition SHR --duration 30",
             "hsc run --robot ros2 --device forcedimension --condition SHR"),
     "sim-robot": ("hsc sim-robot --duration 60",),
