@@ -66,6 +66,11 @@ def render_robust(stats: dict[str, Any]) -> list[str]:
                          f"{_f(e['dz'])} [{_f(e['dz_ci_low'])}, {_f(e['dz_ci_high'])}]"])
         out += _table(["effect", "ART F(1, n-1), p", "LMM estimate [95 % CI], p", "eta_p^2 [95 % CI]",
                        "d_z [95 % CI]"], rows)
+        ties = res["art"].get("tie_share")
+        if ties is not None and ties > 0.5:
+            out += [f"Note: {100 * ties:.0f} % of the values are tied at one value: the ranks of the aligned values "
+                    "are then dominated by the ties and the ART F values are not a meaningful test"
+                    + (" (use the count model below)" if res.get("count_model") else "") + ".", ""]
         var = res["lmm"].get("variance") or {}
         if var:
             out += [f"LMM variances: subject {_f(var.get('subject'))}, residual {_f(var.get('residual'))}.", ""]

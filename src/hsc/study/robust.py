@@ -92,7 +92,7 @@ def art_anova(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     aligned (unranked) values (about 0 when the alignment is right)."""
     out: dict[str, Any] = {"metric": metric, "method": "aligned rank transform (Wobbrock et al. 2011), "
                            "2x2x2 within; ANOVA of the ranks by per-subject contrasts",
-                           "n_subjects": 0, "effects": [], "alignment_check": None, "notes": []}
+                           "n_subjects": 0, "effects": [], "alignment_check": None, "tie_share": None, "notes": []}
     if frame.empty or metric not in frame:
         out["notes"].append(f"no {metric} data")
         return out
@@ -105,6 +105,8 @@ def art_anova(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     if n < 3 or np.ptp(y) == 0.0:
         out["notes"].append("fewer than three subjects or no variation; not run")
         return out
+    _, counts = np.unique(y, return_counts=True)
+    out["tie_share"] = float(counts.max() / y.size)  # share of the most common value (e.g. zero counts)
     worst = 0.0
     for effect in EFFECTS:
         a = aligned(y, effect)
