@@ -183,7 +183,11 @@ class Arm:
 
     def check_q(self, q: np.ndarray, what: str = "q") -> np.ndarray:
         """``q`` as a float (n,) array, or InvalidConfiguration naming the problem."""
-        q = np.asarray(q, dtype=float)
+        try:
+            q = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):  # strings, None, tables: not a configuration
+            raise InvalidConfiguration(f"{what} of arm {self.name!r} must be {self.dof} numbers [rad or m], "
+                                       f"got {str(q)[:80]}") from None
         if q.shape != (self.dof,):
             raise InvalidConfiguration(f"{what} of arm {self.name!r} must have shape ({self.dof},), got {q.shape}")
         # non-finite iff an entry is (or absurdly large ones); a Python sum of 6-7 floats beats ndarray.sum

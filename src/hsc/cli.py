@@ -6,12 +6,14 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import sqlite3
 import sys
 from collections.abc import Sequence
 
 import numpy as np
 
 from hsc.errors import HscError
+from hsc.outputs import check_out_folder
 from hsc.params import SystemParams
 from hsc.population import POPULATION_TRIAL_FN, POPULATIONS
 from hsc.system import DualArmSystem, paper_system
@@ -217,6 +219,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
     if args.trial_fn and args.population != "expert":
         print("hsc study: error: --population and --trial-fn exclude each other", file=sys.stderr)
         return 2
+    check_out_folder(args.out)
     try:
         summary = run_study(args.out, args.subjects, seed=args.seed, params=args.params, practice=args.practice,
                             executor=args.executor, workers=args.workers, address=args.address,
@@ -258,6 +261,7 @@ def _cmd_study_questionnaire(args: argparse.Namespace) -> int:
 def _cmd_study_import(args: argparse.Namespace) -> int:
     from hsc.study.importer import import_csv
 
+    check_out_folder(args.dir, "study folder")
     summary = import_csv(args.dir, args.csv, rating_range=tuple(args.rating_range))
     print(f"imported {summary.trials} trials and {summary.ratings} ratings into {summary.folder}"
           + (f" (new subjects: {', '.join(summary.new_subjects)})" if summary.new_subjects else ""))
@@ -267,6 +271,8 @@ def _cmd_study_import(args: argparse.Namespace) -> int:
 def _cmd_analyze(args: argparse.Namespace) -> int:
     from hsc.study.report import analyze_folder
 
+    if args.out is not None:
+        check_out_folder(args.out)
     written = analyze_folder(args.dir, args.out, failed_time=args.failed_time)
     for kind, path in written.items():
         print(f"  {kind:6s} {path}")
@@ -284,6 +290,8 @@ def _cmd_compile(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from hsc.study.export import export_study
 
+    if args.out is not None:
+        check_out_folder(args.out)
     written = export_study(args.dir, args.out, fmt=args.format, ticks=args.ticks, include_practice=args.practice)
     for kind, path in written.items():
         print(f"  {kind:6s} {path}")
@@ -697,6 +705,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except HscError as exc:
         print(f"hsc: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file or folder the command was given cannot be read or written (full disk, ...)
+        where = f"{exc.filename}: " if exc.filename else "a file it reads or writes: "
+        print(f"hsc {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except sqlite3.DatabaseError as exc:  # past StudyStore.open's integrity check: damaged while in use
+        print(f"hsc: error: the study database is damaged or unusable ({' '.join(str(exc).split())})",
+              file=sys.stderr)
         return 2
 
 

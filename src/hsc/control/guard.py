@@ -19,6 +19,7 @@ non-finite (a limiter's state was poisoned), the command is zero and the limiter
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
@@ -46,7 +47,8 @@ def bounded_vector(value: object, n: int, what: str) -> np.ndarray:
 def check_feature(x: float, y: float, Z: float, what: str = "observation.feature_b") -> None:
     """A measured feature (x, y [-], Z [m]) within the bound (NaN and inf are refused too)."""
     for name, value in (("x", x), ("y", y), ("Z", Z)):
-        if not abs(value) <= INPUT_BOUND:  # also False for NaN
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not abs(value) <= INPUT_BOUND:
+            # the comparison is also False for NaN
             raise InvalidConfiguration(f"{what}.{name} must be a finite number of magnitude <= {INPUT_BOUND:g}, "
                                        f"got {value!r}")
 

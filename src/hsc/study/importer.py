@@ -225,7 +225,9 @@ def import_csv(folder: str | Path, csv_path: str | Path,
 
     folder, csv_path = Path(folder), Path(csv_path)
     rows = read_rows(csv_path, rating_range)
-    with StudyStore.create_imported(folder, __version__) as store:
+    with StudyStore.create_imported(folder, __version__) as store, store.transaction():
+        # the checks and the inserts in one write transaction: concurrent imports into one folder run one
+        # after the other (BEGIN IMMEDIATE waits), each seeing what the other stored
         conn = store.conn
         labels = {r["label"]: r["subject"] for r in store.subjects()}
         existing = {(r["subject"], r["condition"], bool(r["practice"]))
@@ -238,25 +240,24 @@ def import_csv(folder: str | Path, csv_path: str | Path,
             raise CsvImportError(csv_path, errors)
         new_subjects = []
         stamp = now_utc()
-        with store.transaction():
-            next_id = max(labels.values(), default=-1) + 1
-            for row in rows:
-                if row.subject not in labels:
-                    labels[row.subject] = next_id
-                    conn.execute("INSERT INTO subjects (subject, label, latin_row, source) VALUES (?, ?, NULL, "
-                                 "'imported')", (next_id, row.subject))
-                    new_subjects.append(row.subject)
-                    next_id += 1
-            for row in rows:
-                subject = labels[row.subject]
-                cur = conn.execute("INSERT INTO trials (subject, condition, position, practice, seed, status, "
-                                   "finished, origin) VALUES (?, ?, ?, ?, NULL, 'done', ?, ?)",
-                                   (subject, row.condition, row.position, int(row.practice), stamp,
-                                    f"csv:{csv_path.name}:{row.line}"))
-                trial_id = cur.lastrowid
-                conn.executemany("INSERT INTO metrics (trial_id, name, type, value, text) VALUES (?, ?, ?, ?, ?)",
-                                 [(trial_id, k, *encode_metric(v)) for k, v in row.metrics.items()])
-                if row.effectiveness is not None:
-                    conn.execute("INSERT INTO ratings (subject, condition, effectiveness) VALUES (?, ?, ?)",
-                                 (subject, row.condition, row.effectiveness))
+        next_id = max(labels.values(), default=-1) + 1
+        for row in rows:
+            if row.subject not in labels:
+                labels[row.subject] = next_id
+                conn.execute("INSERT INTO subjects (subject, label, latin_row, source) VALUES (?, ?, NULL, "
+                             "'imported')", (next_id, row.subject))
+                new_subjects.append(row.subject)
+                next_id += 1
+        for row in rows:
+            subject = labels[row.subject]
+            cur = conn.execute("INSERT INTO trials (subject, condition, position, practice, seed, status, "
+                               "finished, origin) VALUES (?, ?, ?, ?, NULL, 'done', ?, ?)",
+                               (subject, row.condition, row.position, int(row.practice), stamp,
+                                f"csv:{csv_path.name}:{row.line}"))
+            trial_id = cur.lastrowid
+            conn.executemany("INSERT INTO metrics (trial_id, name, type, value, text) VALUES (?, ?, ?, ?, ?)",
+                             [(trial_id, k, *encode_metric(v)) for k, v in row.metrics.items()])
+            if row.effectiveness is not None:
+                conn.execute("INSERT INTO ratings (subject, condition, effectiveness) VALUES (?, ?, ?)",
+                             (subject, row.condition, row.effectiveness))
     return ImportSummary(folder, len(rows), sum(r.effectiveness is not None for r in rows), new_subjects)

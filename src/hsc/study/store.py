@@ -128,6 +128,15 @@ class StudyFolderError(HscError):
     """The folder is not a study folder, was made with other settings, or is in use."""
 
 
+class StudyDatabaseDamaged(StudyFolderError):
+    """study.sqlite does not pass SQLite's integrity check or holds values of the wrong type."""
+
+
+def _damaged(db: object, detail: str) -> StudyDatabaseDamaged:
+    return StudyDatabaseDamaged(f"the study database {db} is damaged ({detail}); restore it from a copy "
+                                "or start a new study folder")
+
+
 def now_utc() -> str:
     return datetime.now(UTC).isoformat(timespec="milliseconds")
 
@@ -181,17 +190,34 @@ def encode_metric(value: Any) -> tuple[str, float | int | None, str | None]:
     return "json", None, json.dumps(value, default=str)
 
 
-def decode_metric(kind: str, value: float | int | None, text: str | None) -> Any:
+def decode_metric(kind: str, value: float | int | None, text: str | None, where: str = "a metric") -> Any:
+    """The value :func:`encode_metric` stored; a stored value of another type than its ``kind``
+    (a damaged or hand-edited database) raises StudyDatabaseDamaged naming ``where``."""
+    def wrong() -> StudyDatabaseDamaged:
+        shown = repr(value if text is None else text)
+        return _damaged(DB_FILE, f"{where} of type {kind} holds {shown[:40]}")
+
     if kind == "bool":
+        if value not in (0, 1) or isinstance(value, float | str | bytes):
+            raise wrong()
         return bool(value)
     if kind == "int":
-        return int(value) if value is not None else None
+        if value is not None and not isinstance(value, int):
+            raise wrong()
+        return value
     if kind == "float":
+        if value is not None and not isinstance(value, int | float):
+            raise wrong()
         return math.nan if value is None else float(value)
     if kind == "str":
+        if not isinstance(text, str):
+            raise wrong()
         return text
     if kind == "json":
-        return json.loads(text) if text is not None else None
+        try:
+            return json.loads(text) if text is not None else None
+        except (TypeError, ValueError):
+            raise wrong() from None
     return None
 
 
@@ -265,9 +291,19 @@ class StudyStore:
                                    "or `hsc study import`")
         try:
             conn = cls._connect(db, readonly)
-            row = conn.execute("SELECT schema_version FROM study WHERE id = 1").fetchone()
         except sqlite3.DatabaseError as exc:
-            raise StudyFolderError(f"{db} is not a readable study database: {exc}") from exc
+            raise StudyFolderError(f"{db} is not a readable study database: {exc}") from None
+        try:
+            row = conn.execute("SELECT schema_version FROM study WHERE id = 1").fetchone()
+            # every page, not only the first: damage in a late page would otherwise surface as a
+            # raw sqlite3 error in the middle of an analysis (milliseconds for a study's few MB)
+            check = [r[0] for r in conn.execute("PRAGMA quick_check(3)")]
+        except sqlite3.DatabaseError as exc:
+            conn.close()
+            raise _damaged(db, " ".join(str(exc).split())) from None
+        if check != ["ok"]:
+            conn.close()
+            raise _damaged(db, " ".join(" ".join(str(c) for c in check).split()))
         if row is None or row[0] != SCHEMA_VERSION:
             conn.close()
             raise StudyFolderError(f"{db} has schema version {row[0] if row else None}, this hsc reads "
@@ -518,7 +554,11 @@ class StudyStore:
         from hsc.trial_io import atomic_write_bytes
 
         final = self.trials_dir / name
-        atomic_write_bytes(final, data)
+        try:
+            atomic_write_bytes(final, data)
+        except OSError as exc:  # a full disk, a lost mount: the trial stays pending, a rerun resumes
+            raise StudyFolderError(f"cannot write the trial series {final}: {exc.strerror or exc}; the trials "
+                                   "stored so far are kept, run the same command again to resume") from None
         fsync_dir(self.trials_dir)
         return final
 
@@ -569,7 +609,8 @@ class StudyStore:
         rows = [dict(r) for r in self.conn.execute(sql)]
         metrics: dict[int, dict[str, Any]] = {}
         for m in self.conn.execute("SELECT trial_id, name, type, value, text FROM metrics ORDER BY trial_id, name"):
-            metrics.setdefault(m["trial_id"], {})[m["name"]] = decode_metric(m["type"], m["value"], m["text"])
+            metrics.setdefault(m["trial_id"], {})[m["name"]] = decode_metric(
+                m["type"], m["value"], m["text"], f"metric {m['name']!r} of trial {m['trial_id']}")
         for row in rows:
             row["metrics"] = metrics.get(row["id"], {})
         return rows
