@@ -77,3 +77,12 @@ def test_a_timed_out_trial_exits_1(tmp_path, capsys):
 
     assert main(["trial", "--condition", "SHR", "--timeout", "0.3", "--out", str(tmp_path / "t")]) == 1
     assert "FAILED (timeout" in capsys.readouterr().out
+
+
+def test_trial_summary_prints_the_passivity_numbers(tmp_path, capsys):
+    from hsc.cli import main
+
+    main(["trial", "--condition", "SHR", "--timeout", "0.2", "--out", str(tmp_path / "t")])
+    out = capsys.readouterr().out
+    assert "passive_port      True" in out and "passive_with_h" in out
+    assert "passivity " not in out  # the old verdict key is gone

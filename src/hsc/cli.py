@@ -183,8 +183,8 @@ def _cmd_trial(args: argparse.Namespace) -> int:
     print(f"trial {m['condition']} subject {m['subject']} seed {m['seed']}: "
           f"{'SUCCESS' if m['success'] else 'FAILED (' + str(m['reason']) + ')'}")
     for key in ("completion_time", "collisions", "path_length", "min_distance", "peak_force", "mean_force",
-                "mean_speed_b", "passivity", "passivity_surplus", "port_surplus", "tank_withheld", "duration",
-                "wall_time", *sorted(k for k in m if k.startswith("perception_"))):
+                "mean_speed_b", "passive_port", "passive_with_h", "passivity_surplus", "port_surplus",
+                "tank_withheld", "duration", "wall_time", *sorted(k for k in m if k.startswith("perception_"))):
         value = m.get(key)
         print(f"  {key:17s} {value:.4g}" if isinstance(value, float) else f"  {key:17s} {value}")
     print(f"  wrote {', '.join(written)} to {out}")
