@@ -120,10 +120,10 @@ def test_malformed_urdfs_raise_model_error(tmp_path: Path) -> None:
             hsc.Arm.from_urdf(_write(tmp_path, text), tool_frame="tool")
     with pytest.raises(hsc.ModelError, match="cannot read"):
         hsc.Arm.from_urdf(tmp_path / "missing.urdf", tool_frame="tool")
-    continuous = (ROBOTS_DIR / "viper650.urdf").read_text().replace(
-        '<joint name="joint6" type="revolute">', '<joint name="joint6" type="continuous">')
-    with pytest.raises(hsc.ModelError, match="continuous"):
-        hsc.Arm.from_urdf(_write(tmp_path, continuous), tool_frame="camera_optical")
+    planar = (ROBOTS_DIR / "viper650.urdf").read_text().replace(
+        '<joint name="joint6" type="revolute">', '<joint name="joint6" type="planar">')
+    with pytest.raises(hsc.ModelError, match="only revolute, continuous and prismatic"):
+        hsc.Arm.from_urdf(_write(tmp_path, planar), tool_frame="camera_optical")
     bad_box = (ROBOTS_DIR / "viper650.urdf").read_text().replace('size="0.07 0.06 0.08"', 'size="0.07 -1 0.08"')
     with pytest.raises(hsc.ModelError, match="size 1 must be positive"):
         hsc.Arm.from_urdf(_write(tmp_path, bad_box), tool_frame="camera_optical")

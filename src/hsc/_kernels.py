@@ -40,12 +40,15 @@ def barrier_array(x, rho, alpha, beta, floor):
 
 @_jit
 def joint_limits(q, q_min, q_max, scale, rho, alpha, beta, floor):
-    """Eq 3 summed over joints; margins scaled by ``scale`` (1/range when normalised)."""
+    """Eq 3 summed over joints; margins scaled by ``scale`` (1/range when normalised). A joint
+    without position limits (q_min = -inf, q_max = +inf: a continuous joint) has no term."""
     n = q.size
     grad = np.zeros(n)
     value = 0.0
     margin = np.inf
     for i in range(n):
+        if q_max[i] - q_min[i] == np.inf:
+            continue
         up = (q_max[i] - q[i]) * scale[i]
         lo = (q[i] - q_min[i]) * scale[i]
         fu, dfu = barrier_scalar(up, rho, alpha, beta, floor)

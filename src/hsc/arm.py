@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,8 +49,9 @@ class Arm:
 
     Use :meth:`from_urdf`. The arm is the chain of joints from the URDF root to the tool frame;
     any other joint (gripper fingers, say) is locked at the value given in ``locked_joints``
-    (default: 0 clamped into its limits). Revolute and prismatic joints with finite limits are
-    supported; the dof is whatever the chain has.
+    (default: 0 clamped into its limits). Revolute and prismatic joints with finite limits and
+    continuous joints (revolute without position limits: one angle [rad], ``q_min``/``q_max``
+    -inf/+inf, ``bounded`` False) are supported; the dof is whatever the chain has.
     """
 
     def __init__(self, model: pin.Model, tool_frame: str, spheres: SphereModel, *, name: str,
@@ -64,6 +66,8 @@ class Arm:
         self.joint_names = tuple(model.names[i] for i in range(1, model.njoints))
         self.q_min = np.array(model.lowerPositionLimit, dtype=float)
         self.q_max = np.array(model.upperPositionLimit, dtype=float)
+        # (n,) False for a continuous joint: no position limit, so no h_J term and no braking before one
+        self.bounded = np.isfinite(self.q_min) & np.isfinite(self.q_max)
         self.qdot_max = np.array(model.velocityLimit, dtype=float)
         self.tool_frame = tool_frame
         self._tool_id = self._frame_id(tool_frame)
@@ -113,11 +117,13 @@ class Arm:
         """
         path = Path(path)
         urdf = UrdfModel.load(path)
+        text, continuous = _continuous_as_revolute(urdf)
         try:
-            full = pin.buildModelFromXML(urdf.text)
+            full = pin.buildModelFromXML(text)
         except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
             raise ModelError(f"Pinocchio cannot build a model from {path}: {exc}") from exc
         model = _reduce_to_tool_chain(full, tool_frame, locked_joints or {}, str(path))
+        _unbound(model, continuous)
         _override_limits(model, joint_limits or {}, str(path))
         rate_limits = _rate_limits(model, joint_limits or {})
         _check_serial(model, str(path))
@@ -238,16 +244,24 @@ class Arm:
         return self._T_base_world @ self.frame_pose(q, self.flange_frame)
 
     def joint_range(self) -> np.ndarray:
-        """q_max - q_min, (n,)."""
+        """q_max - q_min, (n,) (inf for a continuous joint)."""
         return self.q_max - self.q_min
 
+    def sampling_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) (n,): the joint limits, [-pi, pi] for a continuous joint (one turn)."""
+        return np.where(self.bounded, self.q_min, -math.pi), np.where(self.bounded, self.q_max, math.pi)
+
     def mid_configuration(self) -> np.ndarray:
-        return 0.5 * (self.q_min + self.q_max)
+        """Centre of each joint's range (0 for a continuous joint), (n,)."""
+        lo, hi = self.sampling_bounds()
+        return 0.5 * (lo + hi)
 
     def random_configuration(self, rng: np.random.Generator, margin: float = 0.0) -> np.ndarray:
-        """Uniform sample inside the limits, ``margin`` (fraction of each range) away from them."""
-        span = self.joint_range()
-        return rng.uniform(self.q_min + margin * span, self.q_max - margin * span)
+        """Uniform sample inside the limits, ``margin`` (fraction of each range) away from them;
+        a continuous joint is sampled over one turn [-pi, pi]."""
+        lo, hi = self.sampling_bounds()
+        span = hi - lo
+        return rng.uniform(lo + margin * span, hi - margin * span)
 
 
 _GENERATED: dict[tuple[str, int, float, float, float], SphereModel] = {}
@@ -308,6 +322,44 @@ def _reduce_to_tool_chain(model: pin.Model, tool_frame: str, locked: dict[str, f
     return pin.buildReducedModel(model, to_lock, q_ref)
 
 
+def _continuous_as_revolute(urdf: UrdfModel) -> tuple[str, tuple[str, ...]]:
+    """The URDF text for Pinocchio with every continuous joint made a revolute one, and their names.
+
+    Pinocchio builds a continuous joint as an unbounded revolute with q = (cos, sin) (nq = 2,
+    nv = 1); hsc keeps one angle per joint (q and qdot of size n), so the joint is read as a
+    revolute with placeholder limits, replaced by -inf/+inf after the build (:func:`_unbound`).
+    """
+    continuous = tuple(j.name for j in urdf.joints() if j.type == "continuous")
+    if not continuous:
+        return urdf.text, ()
+    root = ET.fromstring(urdf.text)
+    for element in root.findall("joint"):
+        if element.get("name") in continuous:
+            element.set("type", "revolute")
+            limit = element.find("limit")
+            if limit is None:
+                limit = ET.SubElement(element, "limit")
+            limit.set("lower", f"{-_PLACEHOLDER_LIMIT}")
+            limit.set("upper", f"{_PLACEHOLDER_LIMIT}")
+            limit.attrib.setdefault("effort", "0")  # Pinocchio's reader wants them; 0 = not given
+            limit.attrib.setdefault("velocity", "0")
+    return ET.tostring(root, encoding="unicode"), continuous
+
+
+_PLACEHOLDER_LIMIT = 1e6  # [rad] position limit of a continuous joint while Pinocchio builds it
+
+
+def _unbound(model: pin.Model, continuous: tuple[str, ...]) -> None:
+    """Position limits of the continuous joints on the chain to -inf/+inf (velocity and effort
+    limits as the URDF gives them; a missing one reads 0 and must come from the layout)."""
+    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    for name in continuous:
+        if model.existJointName(name):
+            i = model.idx_qs[model.getJointId(name)]
+            lower[i], upper[i] = -math.inf, math.inf
+    model.lowerPositionLimit, model.upperPositionLimit = lower, upper
+
+
 def _override_limits(model: pin.Model, limits: dict[str, dict[str, float]], where: str) -> None:
     """Velocity and effort limits of the layout into the model (joints off the chain are ignored:
     they are the plant's, hsc.sim.mjcf)."""
@@ -339,14 +391,15 @@ def _check_serial(model: pin.Model, where: str) -> None:
         name = model.names[j]
         if model.nqs[j] != 1 or model.nvs[j] != 1:
             raise ModelError(
-                f"{where}: joint {name!r} has nq={model.nqs[j]}, nv={model.nvs[j]}; only revolute "
-                "and prismatic joints with limits are supported (give continuous joints limits)")
+                f"{where}: joint {name!r} has nq={model.nqs[j]}, nv={model.nvs[j]}; only revolute, "
+                "continuous and prismatic joints are supported")
         if model.parents[j] != j - 1:
             raise ModelError(f"{where}: joint {name!r} does not continue a serial chain")
     lo, hi, vel = model.lowerPositionLimit, model.upperPositionLimit, model.velocityLimit
     for i in range(model.nv):
         name = model.names[i + 1]
-        if not (np.isfinite(lo[i]) and np.isfinite(hi[i]) and lo[i] < hi[i]):
+        unbounded = lo[i] == -math.inf and hi[i] == math.inf  # a continuous joint (_unbound)
+        if not (unbounded or (np.isfinite(lo[i]) and np.isfinite(hi[i]) and lo[i] < hi[i])):
             raise ModelError(f"{where}: joint {name!r} needs finite limits lower < upper, got {lo[i]}, {hi[i]}")
         if not (np.isfinite(vel[i]) and vel[i] > 0):
             hint = "joint_limits = { " + name + " = { velocity = ... } } in the layout's arm table"

@@ -86,14 +86,15 @@ class JointLimitCost(CostTerm):
     With ``params.normalised`` the distances to the limits are fractions of each joint's range
     (eq 3 with per-joint alpha and rho scaled by the range), so one (alpha, beta) gives every
     joint the same "last ~10 % of the range" behaviour. Violated when a joint is at or beyond
-    a limit.
+    a limit. A continuous joint (``arm.bounded`` False, no position limits) has no term.
     """
 
     def __init__(self, side: int, arm: Arm, other: Arm, params: JointLimitParams) -> None:
         self.name = f"joint_limits_{'ab'[side]}"
         self.side, self.params = side, params
         self.q_min, self.q_max = arm.q_min, arm.q_max
-        self.scale = 1.0 / arm.joint_range() if params.normalised else np.ones(arm.dof)
+        span = np.where(arm.bounded, arm.joint_range(), 1.0)  # continuous joints: skipped by the kernel
+        self.scale = 1.0 / span if params.normalised else np.ones(arm.dof)
         self.other_dof = other.dof
         self.shape = _shape(params)
 

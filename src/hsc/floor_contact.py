@@ -30,8 +30,7 @@ def spheres_always_touching(arm: Arm, environment: Environment, samples: int = 6
     if not environment.obstacles or not always.any():
         return np.zeros_like(always)
     rng = np.random.default_rng(seed)
-    lo = np.where(np.isfinite(arm.q_min), arm.q_min, -np.pi)
-    hi = np.where(np.isfinite(arm.q_max), arm.q_max, np.pi)
+    lo, hi = arm.sampling_bounds()
     for q in [np.clip(np.zeros(arm.dof), lo, hi), *rng.uniform(lo, hi, (samples, arm.dof))]:
         distance, _ = environment.signed_distances(arm.kinematics(q).sphere_centres)
         always &= (distance < arm.sphere_radii[None, :]).any(axis=0)

@@ -173,8 +173,8 @@ class ClosedLoop:
         try:
             q_a, q_b = system.configuration("home")
         except Exception:  # a layout without a home: the centre of the joint ranges
-            q_a = 0.5 * (system.arm_a.q_min + system.arm_a.q_max)
-            q_b = 0.5 * (system.arm_b.q_min + system.arm_b.q_max)
+            q_a = system.arm_a.mid_configuration()
+            q_b = system.arm_b.mid_configuration()
         T_tool = system.arm_a.tool_pose(q_a)
         target = (system.arm_b.tool_pose(q_b) @ np.array([0.0, 0.0, 0.5, 1.0]))[:3]  # ahead of B's camera
         twist = np.array([0.01, 0.0, 0.0, 0.0, 0.0, 0.01])

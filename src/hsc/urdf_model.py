@@ -227,6 +227,7 @@ class UrdfModel:
         spec = self.spec()
         spec.compiler.boundmass = _GEOMETRY_BOUND_MASS
         spec.compiler.boundinertia = _GEOMETRY_BOUND_INERTIA
+        spec.compiler.balanceinertia = True
         try:
             return spec.compile()
         except Exception as exc:

@@ -91,7 +91,8 @@ class JointRateLimiter:
         qdot_max: (n,) [rad/s] speed limits (the command the law hands in already respects them).
         period: control period T [s].
         q_min, q_max: (n,) [rad] the joint range; with both, :meth:`step` given the measured q brakes
-            each joint before its limits (module docstring). None: no position braking.
+            each joint before its limits (module docstring). None: no position braking; a joint
+            given (-inf, +inf) (a continuous joint) is never braked.
     """
 
     def __init__(self, acceleration_max: object, jerk_max: object, qdot_max: object, period: float,
@@ -108,10 +109,11 @@ class JointRateLimiter:
             raise InvalidParameter("give both q_min and q_max (the joint range) or neither")
         if q_min is not None:
             lo, hi = np.asarray(q_min, dtype=float), np.asarray(q_max, dtype=float)
-            if lo.shape != (n,) or hi.shape != (n,) or not np.all(np.isfinite(lo) & np.isfinite(hi)) \
-                    or np.any(hi <= lo):
-                raise InvalidParameter(f"joint range must be {n} finite pairs with q_min < q_max, got {q_min!r}, "
-                                       f"{q_max!r}")
+            # a continuous joint's pair is (-inf, +inf): its braking distances are infinite, so it is never braked
+            if lo.shape != (n,) or hi.shape != (n,) or \
+                    not np.all(((lo == -np.inf) & (hi == np.inf)) | (np.isfinite(lo) & np.isfinite(hi) & (hi > lo))):
+                raise InvalidParameter(f"joint range must be {n} pairs q_min < q_max, finite or (-inf, inf), got "
+                                       f"{q_min!r}, {q_max!r}")
             self.q_min, self.q_max = lo, hi
         # braking curve constants (module docstring): c_i and a_max_i c_i
         self._brake_delay = self.acceleration_max / self.jerk_max + 2.0 * self.period

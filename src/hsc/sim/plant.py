@@ -177,7 +177,8 @@ class Plant:
         """Compare MuJoCo's tool sites with Pinocchio's tool poses at two configurations."""
         d = mujoco.MjData(self.model)
         for arm, index in self._pairs:
-            for q in (np.clip(np.zeros(arm.dof), arm.q_min, arm.q_max), arm.q_min + 0.37 * arm.joint_range()):
+            lo, hi = arm.sampling_bounds()  # a continuous joint: one turn
+            for q in (np.clip(np.zeros(arm.dof), arm.q_min, arm.q_max), lo + 0.37 * (hi - lo)):
                 set_arm_configuration(self.model, d, index, q)
                 mujoco.mj_kinematics(self.model, d)
                 T = arm.tool_pose(q)
