@@ -319,7 +319,7 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
     force = np.linalg.norm(series["f_m"][:, :3], axis=1)
     completion = completion_arm = None
     if success:  # the task clock: from the operator's first commanded motion (both clocks are kept)
-        completion = float(state.t - (first_motion if first_motion is not None else 0.0))
+        completion = float(state.t - (first_command if first_command is not None else 0.0))
         completion_arm = float(state.t - (first_motion if first_motion is not None else 0.0))
     metrics: dict[str, Any] = {
         "success": success,
