@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MARKERS", "MARKER_THICKNESS", "TAG36H11_CODES", "TagMarker", "add_markers", "tag_cells"]
+__all__ = ["MARKERS", "MARKER_THICKNESS", "TAG36H11_CODES", "TagMarker", "add_markers", "is_tag_geom", "tag_cells"]
 
 TAG36H11_CODES = {0: 0x21A146BAB, 1: 0x92D18FE9B, 2: 0x7089014BB}
 TAG_BORDER_CELLS = 1  # black border cells on each side of the 6 x 6 data bits
@@ -69,6 +69,14 @@ def _visual_geom(body: ET.Element, name: str, half: tuple[float, float, float], 
         "density": "0", "group": "0"})
 
 
+_TAG_NAME = "/tag/"  # geoms "<prefix>/tag/..."
+
+
+def is_tag_geom(name: str) -> bool:
+    """True for the name of a geom :func:`add_markers` made."""
+    return _TAG_NAME in name
+
+
 def add_markers(body: ET.Element, object_name: str, size: tuple[float, float, float], prefix: str) -> None:
     """Add the tag of ``object_name`` (if :data:`MARKERS` has one) to its MJCF ``body``, whose box
     has full edges ``size`` [m]; geoms are named ``"<prefix>/tag/..."``."""
@@ -78,7 +86,7 @@ def add_markers(body: ET.Element, object_name: str, size: tuple[float, float, fl
     if marker.size > min(size[0], size[1]):
         return  # the tag does not fit the face: leave the object plain
     top = 0.5 * size[2]
-    _visual_geom(body, f"{prefix}/tag/plate", (0.5 * size[0], 0.5 * size[1], 0.5 * _PLATE_THICKNESS),
+    _visual_geom(body, f"{prefix}{_TAG_NAME}plate", (0.5 * size[0], 0.5 * size[1], 0.5 * _PLATE_THICKNESS),
                  (0.0, 0.0, top + 0.5 * _PLATE_THICKNESS), _WHITE)
     cells = tag_cells(marker.tag_id)
     n, c = cells.shape[0], marker.cell
@@ -95,5 +103,5 @@ def add_markers(body: ET.Element, object_name: str, size: tuple[float, float, fl
             # cell (row, col) centre: x = (col - (n-1)/2) c, y = ((n-1)/2 - row) c (printed top = +y)
             x = (0.5 * (start + col - 1) - 0.5 * (n - 1)) * c
             y = (0.5 * (n - 1) - row) * c
-            _visual_geom(body, f"{prefix}/tag/{row}_{start}", (0.5 * c * (col - start), 0.5 * c, 0.5 * _CELL_THICKNESS),
-                         (x, y, z), _BLACK)
+            _visual_geom(body, f"{prefix}{_TAG_NAME}{row}_{start}",
+                         (0.5 * c * (col - start), 0.5 * c, 0.5 * _CELL_THICKNESS), (x, y, z), _BLACK)

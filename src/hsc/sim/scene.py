@@ -16,7 +16,9 @@ import numpy as np
 
 from hsc.errors import LayoutError, ModelError
 from hsc.layout import SceneLayout
+from hsc.sim.body_size import ignore_in_body_sizes
 from hsc.sim.config import ServoGains, SimRates
+from hsc.sim.markers import is_tag_geom
 from hsc.sim.mjcf import (
     AB_CONTACT_SENSOR,
     ARM_PREFIXES,
@@ -200,6 +202,9 @@ def build_scene(layout: SceneLayout, *, rates: SimRates | None = None, gains: Se
     kv = {name: 2.0 * zeta * m_ii * w for name, m_ii in inertia.items()}
     _set_gains(spec, kp, kv)
     model = _compile(spec)
+    # the objects' tags are visual only: MuJoCo's body sizes (the sleep test's length scale) without them
+    ignore_in_body_sizes(model, [g for g in range(model.ngeom) if is_tag_geom(
+        mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or "")])
     xml = spec.to_xml()
     arm_a, arm_b = _arm_index(model, specs[0]), _arm_index(model, specs[1])
     owner = np.full(model.ngeom, OWNER_NONE, dtype=np.int8)
