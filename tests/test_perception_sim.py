@@ -128,7 +128,7 @@ def test_scene_camera_sees_the_cube_where_it_is(cell) -> None:
     camera = scene_cameras(plant.system.layout.raw)["scene"]
     calibration = render_calibration(plant.model, camera.width, camera.height, camera.name)
     image = render(plant, camera.name, camera.width, camera.height)
-    detection = scene_tag_detector(plant.system.layout, "cube").detect(image, calibration)
+    detection = scene_tag_detector(plant.system.layout, "grasp").detect(image, calibration)
     assert detection.status is DetectionStatus.SEEN and detection.p_camera is not None
     T = camera.T_world_camera
     p_world = T[:3, :3] @ detection.p_camera + T[:3, 3]
@@ -167,7 +167,7 @@ def test_scene_camera_rate_and_latency(cell) -> None:
     cell.reset()
     plant = cell.plant
     camera = scene_cameras(plant.system.layout.raw)["scene"]
-    tracker = FeatureTracker(scene_tag_detector(plant.system.layout, "cube"),
+    tracker = FeatureTracker(scene_tag_detector(plant.system.layout, "grasp"),
                              render_calibration(plant.model, camera.width, camera.height, camera.name))
     cube = SceneCameraObject(cell.hub, camera, tracker, CameraTiming(10.0, 0.15, camera.width, camera.height))
     truth = plant.state().object_poses["cube"][:3, 3]

@@ -8,8 +8,10 @@ above the face (looking along the object's -z), the printed tag's top is the obj
 right the object's +x, so OpenCV's marker frame (x right, y up on the printed tag, z out of it) is
 the object's frame moved to the centre of the top face.
 
-``MARKERS`` says which layout object carries which tag; :func:`add_markers` adds the geoms to an
-object's MJCF body. The code words are those of the 36h11 family (bit 1 = white cell, row-major
+``MARKERS`` says which tag the object of each role of the layout (``[roles]``: B's target, the
+object A grasps) carries, whatever the object is called; :func:`tag_for` sizes it to the object's
+top face and :func:`add_markers` adds the geoms to the object's MJCF body. The code words are
+those of the 36h11 family (bit 1 = white cell, row-major
 from the top-left data cell), checked against OpenCV's dictionary by the tests.
 """
 
@@ -20,7 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MARKERS", "MARKER_THICKNESS", "TAG36H11_CODES", "TagMarker", "add_markers", "is_tag_geom", "tag_cells"]
+__all__ = ["MARKERS", "MARKER_THICKNESS", "TAG36H11_CODES", "TagMarker", "add_markers", "is_tag_geom", "tag_cells",
+           "tag_for"]
 
 TAG36H11_CODES = {0: 0x21A146BAB, 1: 0x92D18FE9B, 2: 0x7089014BB}
 TAG_BORDER_CELLS = 1  # black border cells on each side of the 6 x 6 data bits
@@ -46,8 +49,18 @@ class TagMarker:
         return self.size / (_DATA_CELLS + 2 * TAG_BORDER_CELLS)
 
 
-# the parallelepiped (B's target, 4 cm top face) and the cube (A's object, 5 cm faces)
-MARKERS = {"parallelepiped": TagMarker(0, 0.032), "cube": TagMarker(1, 0.04)}
+# tag ids by the object's role in the layout ([roles]): B's target and the object A grasps
+MARKERS = {"target": 0, "grasp": 1}
+TAG_FACE_SHARE = 0.8  # the black square's edge over the top face's shorter edge
+
+
+def tag_for(role: str, size: tuple[float, float, float] | np.ndarray) -> TagMarker:
+    """The tag of the object with ``role`` ("target" or "grasp") whose box has full edges ``size``
+    [m]: 80 % of the top face's shorter edge (rounded to the micrometre), so 32 mm on the paper's
+    parallelepiped (4 cm face) and 40 mm on its cube (5 cm)."""
+    if role not in MARKERS:
+        raise ValueError(f"no tag for role {role!r}; roles: {', '.join(MARKERS)}")
+    return TagMarker(MARKERS[role], round(TAG_FACE_SHARE * min(float(size[0]), float(size[1])), 6))
 
 
 def tag_cells(tag_id: int) -> np.ndarray:
@@ -77,14 +90,12 @@ def is_tag_geom(name: str) -> bool:
     return _TAG_NAME in name
 
 
-def add_markers(body: ET.Element, object_name: str, size: tuple[float, float, float], prefix: str) -> None:
-    """Add the tag of ``object_name`` (if :data:`MARKERS` has one) to its MJCF ``body``, whose box
-    has full edges ``size`` [m]; geoms are named ``"<prefix>/tag/..."``."""
-    marker = MARKERS.get(object_name)
-    if marker is None:
+def add_markers(body: ET.Element, role: str | None, size: tuple[float, float, float], prefix: str) -> None:
+    """Add the tag of an object with ``role`` ("target", "grasp"; None: no tag) to its MJCF ``body``,
+    whose box has full edges ``size`` [m]; geoms are named ``"<prefix>/tag/..."``."""
+    if role is None:
         return
-    if marker.size > min(size[0], size[1]):
-        return  # the tag does not fit the face: leave the object plain
+    marker = tag_for(role, size)
     top = 0.5 * size[2]
     _visual_geom(body, f"{prefix}{_TAG_NAME}plate", (0.5 * size[0], 0.5 * size[1], 0.5 * _PLATE_THICKNESS),
                  (0.0, 0.0, top + 0.5 * _PLATE_THICKNESS), _WHITE)

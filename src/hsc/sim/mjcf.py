@@ -302,10 +302,11 @@ def _floats(text: str) -> list[float]:
     return [float(v) for v in text.split()]
 
 
-def _markers(body: mujoco.MjsBody, name: str, size: tuple[float, float, float], prefix: str) -> None:
-    """The visual-only tags of :mod:`hsc.sim.markers` (written as MJCF elements there) as spec geoms."""
+def _markers(body: mujoco.MjsBody, role: str | None, size: tuple[float, float, float], prefix: str) -> None:
+    """The visual-only tag of the object with ``role`` (:mod:`hsc.sim.markers`, written as MJCF elements
+    there) as spec geoms."""
     holder = ET.Element("body")
-    add_markers(holder, name, size, prefix)
+    add_markers(holder, role, size, prefix)
     for el in holder.iter("geom"):
         a = el.attrib
         geom = body.add_geom(name=a["name"], type=_GEOM[a.get("type", "box")], size=_floats(a["size"]),
@@ -342,7 +343,8 @@ def _objects(scene: mujoco.MjSpec, layout: SceneLayout, grasped: str) -> None:
         geom.solref = OBJECT_SOLREF
         geom.solimp[:3] = OBJECT_SOLIMP
         sx, sy, sz = (float(v) for v in obj.size)
-        _markers(body, name, (sx, sy, sz), f"{OBJECT_PREFIX}/{name}")
+        role = "grasp" if name == grasped else "target" if name == layout.target_object else None
+        _markers(body, role, (sx, sy, sz), f"{OBJECT_PREFIX}/{name}")
 
 
 def _contact_sensor(scene: mujoco.MjSpec, name: str, obj: tuple[mujoco.mjtObj, str],
