@@ -129,7 +129,7 @@ class Arm:
         _check_serial(model, str(path))
         if base_pose is None:
             base_pose = np.eye(4)
-        base_pose = _check_pose(base_pose, "base_pose")
+        base_pose = check_rigid_transform(base_pose, "base_pose")
         _place_base(model, base_pose)
         if spheres is None:
             sphere_model = _generated(urdf, sphere_spacing, default_link_radius, sphere_resolution)
@@ -287,7 +287,8 @@ def check_coverage(urdf: UrdfModel, spheres: SphereModel, tolerance: float = COV
     return report
 
 
-def _check_pose(T: np.ndarray, what: str) -> np.ndarray:
+def check_rigid_transform(T: object, what: str) -> np.ndarray:
+    """``T`` as a float 4x4 rigid transform, or InvalidConfiguration naming ``what``."""
     T = np.asarray(T, dtype=float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise InvalidConfiguration(f"{what} must be a finite 4x4 matrix, got shape {T.shape}")

@@ -12,20 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from hsc.arm import Arm
+from hsc.arm import Arm, check_rigid_transform
 from hsc.errors import InvalidParameter
 
 __all__ = ["CameraMount", "model_hand_eye"]
-
-
-def _rigid(T: object, what: str) -> np.ndarray:
-    M = np.asarray(T, dtype=float)
-    if M.shape != (4, 4) or not np.all(np.isfinite(M)):
-        raise InvalidParameter(f"{what} must be a finite 4x4 matrix")
-    R = M[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0 or not np.allclose(M[3], [0, 0, 0, 1]):
-        raise InvalidParameter(f"{what} must be a rigid transform (orthonormal rotation, last row 0 0 0 1)")
-    return M
 
 
 def model_hand_eye(arm: Arm) -> np.ndarray:
@@ -44,7 +34,7 @@ class CameraMount:
     def __init__(self, arm: Arm, T_flange_camera: object | None = None) -> None:
         self.arm = arm
         self.T_flange_camera = model_hand_eye(arm) if T_flange_camera is None \
-            else _rigid(T_flange_camera, "T_flange_camera")
+            else check_rigid_transform(T_flange_camera, "T_flange_camera")
         if arm.flange_frame is None:
             raise InvalidParameter(f"arm {arm.name!r} has no flange frame")
         self._flange = arm.flange_frame
