@@ -200,3 +200,59 @@ def test_study_trial_functions_resolve_and_run() -> None:
     result = fns["tag+a"]("SH", subject=1, seed=0, system=None, params=None, rates=None, timeout=0.3)
     assert result.metrics["vision"] == "tag+a"
     assert result.metrics["perception_frames"] > 0 and result.metrics["perception_a_frames"] > 0
+
+
+def test_ros2_camera_source_with_the_blob_on_recorded_images(cell) -> None:
+    """``hsc run --robot ros2 --vision blob``'s object source on B's rendered images handed over as
+    ``sensor_msgs/Image`` messages (no ROS needed): B's feature is the blob's, near the true point."""
+    from types import SimpleNamespace
+
+    from hsc.devices.base import ObjectSample
+    from hsc.devices.ros2_camera import Ros2Camera
+    from hsc.sim.render import render
+
+    cell.reset()
+    plant = cell.plant
+    calibration = render_calibration(plant.model, 320, 240)
+    inner = SimpleNamespace(read=lambda: ObjectSample(0.0, np.zeros(3), None, object_held=False))
+    now = [10.0]
+    camera = Ros2Camera(BlobDetector(BLOB_AREA), inner, calibration=calibration, feature_topic=None,
+                        perceived_topic=None, clock=lambda: now[0])
+    assert camera.read().feature_b.status is FeatureStatus.NOT_DETECTED  # nothing yet
+    image = render(plant, "B_camera", 320, 240)
+    header = SimpleNamespace(frame_id="camera_optical", stamp=None)
+    msg = SimpleNamespace(encoding="bgr8", height=240, width=320, step=960, data=image[:, :, ::-1].tobytes(),
+                          header=header)
+    camera._on_image(msg)
+    feature = camera.read().feature_b
+    truth = project_point(plant.camera_pose(), plant.state().object_poses["parallelepiped"][:3, 3])
+    assert feature.usable and camera.detected == 1
+    assert calibration.fx * math.hypot(feature.x - truth.x, feature.y - truth.y) < 8.0
+    assert abs(feature.Z / truth.Z - 1) < 0.02
+    now[0] += 1.0  # the stream stopped: past image_timeout the target counts as not detected
+    assert camera.read().feature_b.status is FeatureStatus.NOT_DETECTED
+
+
+def test_study_vision_trial_functions_take_the_population() -> None:
+    """``hsc study --vision V --population P``: one trial function per vision and population, each
+    runs its population's participant (a novice moves differently from the expert)."""
+    from hsc.cli import _vision_trial_fn
+    from hsc.perception.study import TRIAL_FUNCTIONS, trial_function
+    from hsc.population import POPULATIONS
+    from hsc.study.runner import resolve_trial_fn
+
+    for vision in TRIAL_FUNCTIONS:
+        for population in POPULATIONS:
+            resolve_trial_fn(trial_function(vision, population))  # every pair names a function
+    assert _vision_trial_fn("tag", "novice") == "hsc.perception.study:tag_trial_novice"
+    assert _vision_trial_fn("truth", "novice") is None  # the population's own trial function then
+    with pytest.raises(Exception, match="unknown population"):
+        trial_function("tag", "beginner")
+    kwargs = {"subject": 1, "seed": 0, "system": None, "params": None, "rates": None}
+    tag = resolve_trial_fn(trial_function("tag", "novice"))("SH", timeout=0.3, **kwargs)
+    assert tag.metrics["population"] == "novice" and tag.metrics["vision"] == "tag"
+    assert tag.metrics["perception_frames"] > 0
+    novice = resolve_trial_fn(trial_function("ideal", "novice"))("SHR", timeout=0.8, **kwargs)
+    expert = resolve_trial_fn(trial_function("ideal", "expert"))("SHR", timeout=0.8, **kwargs)
+    assert novice.metrics["population"] == "novice" and expert.metrics["population"] == "expert"
+    assert not np.array_equal(novice.series["f_m"], expert.series["f_m"])

@@ -119,3 +119,67 @@ def test_b_servoes_on_rendered_images_over_ros2(tmp_path, monkeypatch):
             assert camera.detected > 30  # ~20 Hz over the run
         finally:
             node.shutdown()
+
+
+def test_cube_for_a_and_blob_for_b_over_ros2(tmp_path, monkeypatch):
+    """``hsc sim-robot --camera-hz`` also publishes the layout's scene camera; the objects of
+    ``hsc run --robot ros2 --vision tag+a`` perceive the cube from it (published on
+    /hsc/perceived/object_a, within a few mm of the plant's cube on /hsc/object_a), and those of
+    ``--vision blob`` detect B's green target in B's images."""
+    rclpy_or_skip()
+    from hsc.sim.render import renderer_available
+
+    ok, why = renderer_available()
+    if not ok:
+        pytest.skip(why)
+    domain = new_domain_id()
+    env = ros_env(domain, tmp_path)
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR"):
+        monkeypatch.setenv(key, env[key])
+    env["MUJOCO_GL"] = env.get("MUJOCO_GL", "egl")
+
+    from geometry_msgs.msg import PointStamped
+
+    import hsc
+    from hsc.devices.ros2_robot import Ros2Robot
+    from hsc.perception.detectors import BlobDetector
+    from hsc.ros2.node import RosNode, qos_state
+    from hsc.ros2.run import camera_objects
+    from hsc.trial import STUDY_PARAMS
+
+    system = hsc.paper_system(STUDY_PARAMS)
+    truth: list[np.ndarray] = []
+    perceived: list[np.ndarray] = []
+
+    def keep(into):
+        return lambda msg: into.append(np.array([msg.point.x, msg.point.y, msg.point.z]))
+
+    with children(env) as start:
+        robot = start("sim-robot", "sim-robot", "--duration", "60", "--camera-hz", "10")
+        node = RosNode("test_scene_camera", domain_id=domain)
+        try:
+            node.node.create_subscription(PointStamped, "/hsc/object_a", keep(truth), qos_state())
+            node.node.create_subscription(PointStamped, "/hsc/perceived/object_a", keep(perceived), qos_state())
+            arm_b = Ros2Robot(system.arm_b, name="arm_b", node=node, gripper_topic=None, open_timeout=30.0)
+            arm_b.open()
+            wait = {"open_timeout": 30.0}
+            with_a = camera_objects(system, arm_b, node, wait, {}, "tag+a")
+            blob = camera_objects(system, arm_b, node, wait, {"camera": {"feature_topic": "/test/blob_feature",
+                                                                         "perceived_topic": None}}, "blob")
+            assert isinstance(blob.detector, BlobDetector)
+            with_a.open()
+            blob.open()
+            assert robot.alive(), robot.output()
+            assert wait_until(lambda: len(perceived) >= 5 and with_a.images >= 5 and blob.detected >= 3, 10.0), \
+                robot.output()
+            cube = truth[-1]
+            errors = [float(np.linalg.norm(p - cube)) for p in perceived]
+            assert max(errors) < 0.005, f"perceived cube {perceived[-1]} vs the plant's {cube}: {max(errors):.4f} m"
+            sample = with_a.read()
+            assert np.linalg.norm(sample.object_a - cube) < 0.005  # what shared control of A is given
+            b_tag, b_blob = sample.feature_b, blob.read().feature_b
+            assert b_tag is not None and b_tag.usable and b_blob is not None and b_blob.usable
+            assert math.hypot(b_blob.x - b_tag.x, b_blob.y - b_tag.y) < 0.03  # the same target, two detectors
+            assert abs(b_blob.Z - b_tag.Z) < 0.15 * b_tag.Z
+        finally:
+            node.shutdown()

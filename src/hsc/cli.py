@@ -191,13 +191,13 @@ def _cmd_trial(args: argparse.Namespace) -> int:
     return 0 if m["success"] else 1  # a failed or timed-out trial is a failure for scripts too
 
 
-def _vision_trial_fn(vision: str) -> str | None:
-    """The study's trial function for B's vision (None: the default, ground truth)."""
+def _vision_trial_fn(vision: str, population: str) -> str | None:
+    """The study's trial function for B's vision and the population (None: ground truth)."""
     if vision == "truth":
         return None
-    from hsc.perception.study import TRIAL_FUNCTIONS
+    from hsc.perception.study import trial_function
 
-    return TRIAL_FUNCTIONS[vision]
+    return trial_function(vision, population)
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
@@ -207,10 +207,6 @@ def _cmd_study(args: argparse.Namespace) -> int:
         return _cmd_study_questionnaire(args)
     from hsc.study.runner import StudyInterrupted, run_study
 
-    if args.vision != "truth" and args.population != "expert":
-        print("hsc study: error: --vision runs the expert population only (hsc.perception.study); "
-              "drop --population or --vision", file=sys.stderr)
-        return 2
     missing = [flag for flag, value in (("--subjects", args.subjects), ("--out", args.out)) if value is None]
     if missing:
         print(f"hsc study: error: {' and '.join(missing)} required (or use `hsc study import DIR CSV`)",
@@ -223,7 +219,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
     try:
         summary = run_study(args.out, args.subjects, seed=args.seed, params=args.params, practice=args.practice,
                             executor=args.executor, workers=args.workers, address=args.address,
-                            trial_fn=args.trial_fn or _vision_trial_fn(args.vision)
+                            trial_fn=args.trial_fn or _vision_trial_fn(args.vision, args.population)
                             or POPULATION_TRIAL_FN[args.population],
                             timeout=args.timeout, layout=args.layout,
                             seed_scheme=args.seed_scheme, progress=not args.no_progress,
@@ -426,9 +422,10 @@ def _add_ros_commands(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--params", help="parameter TOML file (default: the study's parameters, as hsc trial)")
     run.add_argument("--ros2-config", help="TOML of backend options: [arm_a], [arm_b], [device], [objects] "
                      "(topics, joint names, buttons; docs/ros2.md)")
-    run.add_argument("--vision", choices=("truth", "tag", "blob"), default="truth",
+    run.add_argument("--vision", choices=("truth", "tag", "blob", "tag+a"), default="truth",
                      help="B's target: a point (truth, default: /hsc/target_b or the plant) or B's camera with the "
-                     "AprilTag detector (tag; ROS 2: /arm_b/camera/image_raw + camera_info; blob: --robot sim only)")
+                     "AprilTag or colour-blob detector (tag, blob; ROS 2: /arm_b/camera/image_raw + camera_info); "
+                     "tag+a: A's cube too, from its tag seen by the layout's scene camera (/scene_camera/...)")
     run.add_argument("--objects", choices=("topics", "layout"), default="topics",
                      help="with --robot ros2: where A's object and B's target come from: PointStamped topics (a "
                      "live system, default) or the layout's fixed positions (a fixed cell, no grasp sensor)")

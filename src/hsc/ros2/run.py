@@ -29,12 +29,12 @@ from typing import Any
 
 from hsc.errors import DeviceError, HscError, InvalidParameter
 
-__all__ = ["ROBOTS", "DEVICES", "run"]
+__all__ = ["ROBOTS", "DEVICES", "camera_objects", "run"]
 
 ROBOTS = ("sim", "ros2")
 DEVICES = ("sim", "ros2", "forcedimension", "spacemouse")
 _SECTIONS = {"arm_a": "Ros2Robot", "arm_b": "Ros2Robot", "device": "Ros2Device", "objects": "Ros2Objects",
-             "camera": "Ros2Camera"}
+             "camera": "Ros2Camera", "scene_camera": "Ros2SceneCamera"}
 
 
 def load_ros2_config(path: str | None) -> dict[str, dict[str, Any]]:
@@ -143,7 +143,8 @@ def _run(args: Any) -> int:
             if getattr(args, "vision", "truth") != "truth":  # B's rendered camera (docs/perception.md)
                 from hsc.perception.sim import SimVision
 
-                objects = SimVision(args.vision).source(cell)
+                mode, _, also_a = args.vision.partition("+")
+                objects = SimVision(mode, perceive_a=also_a == "a").source(cell)
             if args.device == "sim":
                 device = cell.device
                 after_tick = cell.advance
@@ -165,11 +166,11 @@ def _run(args: Any) -> int:
                 if system.layout is None:
                     raise InvalidParameter("--objects layout needs a scene layout (--layout)")
                 objects = LayoutObjects(system.layout, system.layout.grasp_object, system.layout.target_object)
-            elif getattr(args, "vision", "truth") == "tag":
-                objects = _camera_objects(system, robot_b, node, wait, ros_options)
+            elif getattr(args, "vision", "truth") in ("tag", "blob", "tag+a"):
+                objects = camera_objects(system, robot_b, node, wait, ros_options, args.vision)
             elif getattr(args, "vision", "truth") != "truth":
-                raise InvalidParameter(f"--vision {args.vision} with --robot ros2: use tag (a real camera's images) "
-                                       "or truth (points on /hsc/target_b)")
+                raise InvalidParameter(f"--vision {args.vision} with --robot ros2: use tag, blob, tag+a (a real "
+                                       "camera's images) or truth (points on /hsc/target_b)")
             else:
                 objects = _backend(Ros2Objects, "objects", {**wait, **ros_options.get("objects", {})}, node=node)
         if args.device == "ros2":
@@ -232,21 +233,36 @@ def _run(args: Any) -> int:
         return 0
 
 
-def _camera_objects(system: Any, robot_b: Any, node: Any, wait: dict[str, Any], ros_options: dict[str, Any]) -> Any:
-    """B's camera over ROS 2 (hsc.devices.ros2_camera): the layout's tag on B's target unless the
-    [camera] section of --ros2-config gives tag_id, tag_size [m], point_in_tag [m] and family; a
-    calibration file there (``calibration = "camera.yaml"``) wins over the camera_info topic;
-    ``hand_eye_xyz``/``hand_eye_rpy`` give T_flange_camera (default: the URDF's)."""
+def camera_objects(system: Any, robot_b: Any, node: Any, wait: dict[str, Any], ros_options: dict[str, Any],
+                   vision: str = "tag") -> Any:
+    """B's camera over ROS 2 (hsc.devices.ros2_camera) for ``--vision tag``, ``blob`` or ``tag+a``.
+
+    B's detector: ``tag`` (and ``tag+a``) the layout's tag on B's target unless the [camera] section
+    of --ros2-config gives tag_id, tag_size [m], point_in_tag [m] and family; ``blob`` the
+    colour-blob detector with the simulated parallelepiped's apparent area and green unless [camera]
+    gives blob_area [m^2], hsv_low and hsv_high. A calibration file there (``calibration =
+    "camera.yaml"``) wins over the camera_info topic; ``hand_eye_xyz``/``hand_eye_rpy`` give
+    T_flange_camera (default: the URDF's). ``tag+a``: arm A's object from the cube's tag seen by the
+    layout's fixed ``[camera.scene]`` (hsc.devices.ros2_scene_camera; options in [scene_camera]);
+    otherwise from /hsc/object_a (hsc.devices.ros2_objects)."""
     from hsc.devices.ros2_camera import Ros2Camera
     from hsc.devices.ros2_objects import Ros2Objects
     from hsc.perception.calibration import load_camera_info, pose_from_xyz_rpy
-    from hsc.perception.detectors import TagDetector
+    from hsc.perception.detectors import BlobDetector, TagDetector
     from hsc.perception.handeye import CameraMount
-    from hsc.perception.sim import scene_tag_detector
+    from hsc.perception.sim import BLOB_AREA, scene_tag_detector
 
     options = dict(ros_options.get("camera", {}))
     tag_keys = ("tag_id", "tag_size", "point_in_tag", "family")
-    if any(k in options for k in tag_keys):
+    blob_keys = ("blob_area", "hsv_low", "hsv_high")
+    wrong = [k for k in (tag_keys if vision == "blob" else blob_keys) if k in options]
+    if wrong:
+        raise InvalidParameter(f"--ros2-config [camera] {', '.join(wrong)} do not apply to --vision {vision}")
+    detector: Any
+    if vision == "blob":
+        colours = {k: options.pop(k) for k in ("hsv_low", "hsv_high") if k in options}
+        detector = BlobDetector(options.pop("blob_area", BLOB_AREA), **colours)
+    elif any(k in options for k in tag_keys):
         missing = [k for k in ("tag_id", "tag_size") if k not in options]
         if missing:
             raise InvalidParameter(f"--ros2-config [camera] needs {' and '.join(missing)} with a tag of its own")
@@ -260,14 +276,36 @@ def _camera_objects(system: Any, robot_b: Any, node: Any, wait: dict[str, Any], 
         T_flange_camera = pose_from_xyz_rpy(options.pop("hand_eye_xyz", [0, 0, 0]),
                                             options.pop("hand_eye_rpy", [0, 0, 0]), "hand-eye")
     mount = CameraMount(system.arm_b, T_flange_camera)
-    inner = _backend(Ros2Objects, "objects", {**wait, "target_topic": None, **ros_options.get("objects", {})},
-                     node=node)
+    inner: Any
+    if vision == "tag+a":
+        inner = _scene_camera(system, node, wait, dict(ros_options.get("scene_camera", {})))
+    else:
+        inner = _backend(Ros2Objects, "objects", {**wait, "target_topic": None, **ros_options.get("objects", {})},
+                         node=node)
 
     def camera_pose() -> Any:
         return mount.camera_pose(robot_b.read().position)
 
     return _backend(Ros2Camera, "camera", {**wait, **options}, detector, inner, node=node, calibration=calibration,
                     camera_pose=camera_pose)
+
+
+def _scene_camera(system: Any, node: Any, wait: dict[str, Any], options: dict[str, Any]) -> Any:
+    """A's object from the cube's tag seen by the layout's [camera.scene] (its pose); a
+    ``calibration`` file in [scene_camera] wins over its camera_info topic."""
+    from hsc.devices.ros2_scene_camera import Ros2SceneCamera
+    from hsc.perception.calibration import load_camera_info
+    from hsc.perception.sim import SCENE_CAMERA, scene_tag_detector
+    from hsc.sim.scene_cameras import scene_cameras
+
+    if system.layout is None:
+        raise InvalidParameter("--vision tag+a needs a scene layout with a [camera.scene] (--layout)")
+    cam = scene_cameras(system.layout.raw).get(SCENE_CAMERA)
+    if cam is None:
+        raise InvalidParameter(f"--vision tag+a needs a [camera.{SCENE_CAMERA}] in the layout (its pose)")
+    calibration = load_camera_info(options.pop("calibration")) if "calibration" in options else None
+    return _backend(Ros2SceneCamera, "scene_camera", {**wait, **options}, scene_tag_detector(system.layout, "cube"),
+                    cam.T_world_camera, node=node, calibration=calibration)
 
 
 def _participant(system: Any, cond: Any, controller: Any, rates: Any, args: Any) -> Any:

@@ -27,7 +27,9 @@ With ``camera_hz`` > 0 (``--camera-hz``), B's vision sensor is rendered every 1/
 time at ``--camera-size`` (default 320x240) and published as ``sensor_msgs/Image`` (rgb8) on
 ``/arm_b/camera/image_raw`` with its distortion-free ``sensor_msgs/CameraInfo`` on
 ``/arm_b/camera/camera_info`` (frame ``camera_optical``), so ``hsc run --vision tag`` can servo B on
-what the camera sees (docs/perception.md).
+what the camera sees (docs/perception.md). The layout's fixed scene camera (``[camera.scene]``), if
+any, is published at the same rate at its layout size on ``/scene_camera/image_raw`` and
+``/scene_camera/camera_info`` (``hsc run --vision tag+a`` perceives the cube from it).
 
 Success is the trial's: the cube in both fingers with its bottom ``LIFT_SUCCESS_HEIGHT`` above the
 belt. It is printed once (``hsc sim-robot: SUCCESS: cube lifted at t=... s``) and reported in
@@ -151,10 +153,12 @@ class SimRobotNode:
             "status": n.create_publisher(String, "/sim/status", qos),
         }
         self.camera: Any = None
+        self.scene_camera: Any = None
         if camera_hz:
-            from hsc.ros2.camera_publisher import CameraPublisher
+            from hsc.ros2.camera_publisher import CameraPublisher, scene_camera_publisher
 
             self.camera = CameraPublisher(self.ros, self.plant, camera_hz, camera_size)
+            self.scene_camera = scene_camera_publisher(self.ros, self.plant, camera_hz)
         self.success_time: float | None = None
         self.failure: str | None = None
         self.periods = 0
@@ -219,8 +223,9 @@ class SimRobotNode:
         opening.data = float(s.gripper_opening)
         self._pubs["opening"].publish(opening)
         self.publish_status()
-        if self.camera is not None:
-            self.camera.maybe_publish(s.t, stamp)
+        for camera in (self.camera, self.scene_camera):
+            if camera is not None:
+                camera.maybe_publish(s.t, stamp)
 
     def status(self) -> dict[str, Any]:
         s = self.state
