@@ -304,7 +304,7 @@ def _scene_camera(system: Any, node: Any, wait: dict[str, Any], options: dict[st
     if cam is None:
         raise InvalidParameter(f"--vision tag+a needs a [camera.{SCENE_CAMERA}] in the layout (its pose)")
     calibration = load_camera_info(options.pop("calibration")) if "calibration" in options else None
-    return _backend(Ros2SceneCamera, "scene_camera", {**wait, **options}, scene_tag_detector(system.layout, "cube"),
+    return _backend(Ros2SceneCamera, "scene_camera", {**wait, **options}, scene_tag_detector(system.layout, "grasp"),
                     cam.T_world_camera, node=node, calibration=calibration)
 
 
