@@ -256,3 +256,11 @@ def test_study_vision_trial_functions_take_the_population() -> None:
     expert = resolve_trial_fn(trial_function("ideal", "expert"))("SHR", timeout=0.8, **kwargs)
     assert novice.metrics["population"] == "novice" and expert.metrics["population"] == "expert"
     assert not np.array_equal(novice.series["f_m"], expert.series["f_m"])
+
+
+def test_scene_camera_source_refuses_a_pose_that_is_not_rigid() -> None:
+    from hsc.devices.ros2_scene_camera import Ros2SceneCamera
+    from hsc.errors import HscError
+
+    with pytest.raises(HscError, match="scene camera: T_world_camera must be a rigid transform"):
+        Ros2SceneCamera(BlobDetector(BLOB_AREA), np.diag([1.0, 1.0, -1.0, 1.0]))  # a mirror

@@ -122,7 +122,7 @@ def test_b_servoes_on_rendered_images_over_ros2(tmp_path, monkeypatch):
 
 
 def test_cube_for_a_and_blob_for_b_over_ros2(tmp_path, monkeypatch):
-    """``hsc sim-robot --camera-hz`` also publishes the layout's scene camera; the objects of
+    """``hsc sim-robot --scene-camera-hz`` publishes the layout's scene camera; the objects of
     ``hsc run --robot ros2 --vision tag+a`` perceive the cube from it (published on
     /hsc/perceived/object_a, within a few mm of the plant's cube on /hsc/object_a), and those of
     ``--vision blob`` detect B's green target in B's images."""
@@ -155,7 +155,8 @@ def test_cube_for_a_and_blob_for_b_over_ros2(tmp_path, monkeypatch):
         return lambda msg: into.append(np.array([msg.point.x, msg.point.y, msg.point.z]))
 
     with children(env) as start:
-        robot = start("sim-robot", "sim-robot", "--duration", "60", "--camera-hz", "10")
+        robot = start("sim-robot", "sim-robot", "--duration", "60", "--camera-hz", "10",
+                      "--scene-camera-hz", "10")
         node = RosNode("test_scene_camera", domain_id=domain)
         try:
             node.node.create_subscription(PointStamped, "/hsc/object_a", keep(truth), qos_state())

@@ -377,7 +377,8 @@ def _cmd_sim_robot(args: argparse.Namespace) -> int:
     system, rates = _sim_system(args)
     size = _camera_size(args.camera_size)
     return sim_robot(system, rates, duration=args.duration, exit_on_success=args.exit_on_success,  # type: ignore[arg-type]
-                     command_timeout=args.command_timeout, camera_hz=args.camera_hz, camera_size=size)
+                     command_timeout=args.command_timeout, camera_hz=args.camera_hz, camera_size=size,
+                     scene_camera_hz=args.scene_camera_hz)
 
 
 def _camera_size(text: str) -> tuple[int, int]:
@@ -459,6 +460,9 @@ def _add_ros_commands(sub: argparse._SubParsersAction) -> None:
             p.add_argument("--camera-hz", type=float, default=0.0,
                            help="publish B's rendered camera image at this rate [Hz] (default 0: no images)")
             p.add_argument("--camera-size", default="320x240", help="camera image size WxH [px] (default 320x240)")
+            p.add_argument("--scene-camera-hz", type=float, default=0.0,
+                           help="publish the layout's [camera.scene] on /scene_camera/... at this rate [Hz] "
+                           "(default 0: none)")
             p.set_defaults(func=_cmd_sim_robot)
         else:
             p.add_argument("--condition", default="SHR", help="the condition the participant is told (default SHR)")

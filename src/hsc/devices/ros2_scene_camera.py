@@ -25,11 +25,10 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
+from hsc.arm import check_rigid_transform
 from hsc.devices.base import ObjectSample
 from hsc.devices.ros2_camera import Ros2Camera
-from hsc.errors import DeviceLost, InvalidParameter
+from hsc.errors import DeviceLost
 from hsc.perception.calibration import CameraCalibration
 from hsc.perception.detectors import Detector
 from hsc.ros2.node import RosNode, qos_state
@@ -49,10 +48,7 @@ class Ros2SceneCamera(Ros2Camera):
                  perceived_topic: str | None = "/hsc/perceived/object_a",
                  held_topic: str | None = "/hsc/object_held", open_timeout: float = 5.0,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        T = np.asarray(T_world_camera, dtype=float)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)) or \
-                not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6) or not np.allclose(T[3], [0, 0, 0, 1]):
-            raise InvalidParameter("scene camera: T_world_camera must be a finite (4, 4) rigid transform")
+        T = check_rigid_transform(T_world_camera, "scene camera: T_world_camera")
         self.T_world_camera = T
         super().__init__(detector, None, node=node, calibration=calibration,  # type: ignore[arg-type]
                          camera_pose=lambda: T, image_topic=image_topic, info_topic=info_topic,

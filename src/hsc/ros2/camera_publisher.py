@@ -5,7 +5,7 @@ camera driver): ``sensor_msgs/Image`` (rgb8, row 0 at the top) and its ``sensor_
 - B's vision sensor (MuJoCo camera ``B_camera``) on ``/arm_b/camera/image_raw`` and
   ``/arm_b/camera/camera_info``, frame ``camera_optical``, at ``--camera-size``;
 - the layout's fixed scene camera (``[camera.scene]``, :mod:`hsc.sim.scene_cameras`), when the
-  layout has one, on ``/scene_camera/image_raw`` and ``/scene_camera/camera_info``, frame
+  layout has one, on ``/scene_camera/image_raw`` and ``/scene_camera/camera_info`` (``--scene-camera-hz``), frame
   ``scene_camera_optical``, at the layout's image size. Its pose is the layout's (a fixed camera:
   the consumer reads it from the same layout, ``hsc run --vision tag+a``)."""
 
@@ -34,9 +34,9 @@ class CameraPublisher:
 
     def __init__(self, ros: RosNode, plant: Any, rate_hz: float, size: tuple[int, int] = (320, 240), *,
                  camera: str = "B_camera", image_topic: str = IMAGE_TOPIC, info_topic: str = INFO_TOPIC,
-                 frame: str = FRAME) -> None:
+                 frame: str = FRAME, flag: str = "--camera-hz") -> None:
         if not (isinstance(rate_hz, int | float) and math.isfinite(rate_hz) and 0 < rate_hz <= 200):
-            raise InvalidParameter(f"--camera-hz must be in (0, 200] [Hz], got {rate_hz!r}")
+            raise InvalidParameter(f"{flag} must be in (0, 200] [Hz], got {rate_hz!r}")
         from sensor_msgs.msg import CameraInfo, Image
 
         from hsc.devices.sim_camera import render_calibration
@@ -44,7 +44,7 @@ class CameraPublisher:
 
         ok, why = renderer_available()
         if not ok:
-            raise InvalidParameter(f"--camera-hz needs offscreen rendering: {why}")
+            raise InvalidParameter(f"{flag} needs offscreen rendering: {why}")
         self.ros, self.plant = ros, plant
         self.camera, self.frame = camera, frame
         self.width, self.height = size
@@ -78,13 +78,14 @@ class CameraPublisher:
         return True
 
 
-def scene_camera_publisher(ros: RosNode, plant: Any, rate_hz: float) -> CameraPublisher | None:
-    """The publisher of the layout's ``[camera.scene]`` (None when the layout has none)."""
+def scene_camera_publisher(ros: RosNode, plant: Any, rate_hz: float) -> CameraPublisher:
+    """The publisher of the layout's ``[camera.scene]`` (InvalidParameter when the layout has none)."""
     from hsc.perception.sim import SCENE_CAMERA
     from hsc.sim.scene_cameras import scene_cameras
 
     cam = scene_cameras(plant.system.layout.raw).get(SCENE_CAMERA)
     if cam is None:
-        return None
+        raise InvalidParameter(f"--scene-camera-hz needs a [camera.{SCENE_CAMERA}] in the layout")
     return CameraPublisher(ros, plant, rate_hz, (cam.width, cam.height), camera=cam.name,
-                           image_topic=SCENE_IMAGE_TOPIC, info_topic=SCENE_INFO_TOPIC, frame=SCENE_FRAME)
+                           image_topic=SCENE_IMAGE_TOPIC, info_topic=SCENE_INFO_TOPIC, frame=SCENE_FRAME,
+                           flag="--scene-camera-hz")

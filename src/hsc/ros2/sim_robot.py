@@ -27,8 +27,9 @@ With ``camera_hz`` > 0 (``--camera-hz``), B's vision sensor is rendered every 1/
 time at ``--camera-size`` (default 320x240) and published as ``sensor_msgs/Image`` (rgb8) on
 ``/arm_b/camera/image_raw`` with its distortion-free ``sensor_msgs/CameraInfo`` on
 ``/arm_b/camera/camera_info`` (frame ``camera_optical``), so ``hsc run --vision tag`` can servo B on
-what the camera sees (docs/perception.md). The layout's fixed scene camera (``[camera.scene]``), if
-any, is published at the same rate at its layout size on ``/scene_camera/image_raw`` and
+what the camera sees (docs/perception.md). With ``scene_camera_hz`` > 0 (``--scene-camera-hz``) the
+layout's fixed scene camera (``[camera.scene]``; refused without one) is published at that rate
+and its layout size on ``/scene_camera/image_raw`` and
 ``/scene_camera/camera_info`` (``hsc run --vision tag+a`` perceives the cube from it).
 
 Success is the trial's: the cube in both fingers with its bottom ``LIFT_SUCCESS_HEIGHT`` above the
@@ -110,7 +111,7 @@ class SimRobotNode:
     def __init__(self, system: DualArmSystem, rates: SimRates | None = None, *, node_name: str = "hsc_sim_robot",
                  arms: tuple[str, str] = ("arm_a", "arm_b"), command_timeout: float | None = None,
                  node: RosNode | None = None, camera_hz: float = 0.0,
-                 camera_size: tuple[int, int] = (320, 240)) -> None:
+                 camera_size: tuple[int, int] = (320, 240), scene_camera_hz: float = 0.0) -> None:
         if command_timeout is not None and not (math.isfinite(command_timeout) and command_timeout > 0):
             raise InvalidParameter(f"--command-timeout must be a number > 0 [s], got {command_timeout!r}")
         self.system = system
@@ -154,11 +155,12 @@ class SimRobotNode:
         }
         self.camera: Any = None
         self.scene_camera: Any = None
-        if camera_hz:
-            from hsc.ros2.camera_publisher import CameraPublisher, scene_camera_publisher
+        from hsc.ros2.camera_publisher import CameraPublisher, scene_camera_publisher
 
+        if camera_hz:
             self.camera = CameraPublisher(self.ros, self.plant, camera_hz, camera_size)
-            self.scene_camera = scene_camera_publisher(self.ros, self.plant, camera_hz)
+        if scene_camera_hz:
+            self.scene_camera = scene_camera_publisher(self.ros, self.plant, scene_camera_hz)
         self.success_time: float | None = None
         self.failure: str | None = None
         self.periods = 0
@@ -312,11 +314,13 @@ def install_stop_signals(stop: threading.Event) -> None:
 
 
 def main(system: DualArmSystem, rates: SimRates, *, duration: float | None, exit_on_success: bool,
-         command_timeout: float | None, camera_hz: float = 0.0, camera_size: tuple[int, int] = (320, 240)) -> int:
+         command_timeout: float | None, camera_hz: float = 0.0, camera_size: tuple[int, int] = (320, 240),
+         scene_camera_hz: float = 0.0) -> int:
     """The body of ``hsc sim-robot`` (the CLI builds the system)."""
     stop = threading.Event()
     install_stop_signals(stop)
-    node = SimRobotNode(system, rates, command_timeout=command_timeout, camera_hz=camera_hz, camera_size=camera_size)
+    node = SimRobotNode(system, rates, command_timeout=command_timeout, camera_hz=camera_hz, camera_size=camera_size,
+                        scene_camera_hz=scene_camera_hz)
     try:
         print(f"hsc sim-robot: serving the plant at {rates.control_hz:g} Hz on /{node.names[0]}/... and "
               f"/{node.names[1]}/... (Ctrl-C stops)", flush=True)
