@@ -86,7 +86,7 @@ class Arm:
     # --- construction ---------------------------------------------------------------------
 
     @classmethod
-    def from_urdf(cls, path: str | Path, *, tool_frame: str, base_pose: np.ndarray | None = None,
+    def from_urdf(cls, path: str | Path | UrdfModel, *, tool_frame: str, base_pose: np.ndarray | None = None,
                   spheres: SphereModel | str | Path | None = None, name: str | None = None,
                   flange_frame: str | None = None, locked_joints: dict[str, float] | None = None,
                   sphere_spacing: float = 1.0, default_link_radius: float = 0.05,
@@ -96,7 +96,8 @@ class Arm:
         """Load any serial arm from a URDF file.
 
         Args:
-            path: URDF file.
+            path: URDF file, or an already read :class:`~hsc.urdf_model.UrdfModel` (e.g. one with a
+                gripper mounted by :mod:`hsc.tool_mount`).
             tool_frame: name of the tool frame (a link or fixed-joint frame of the URDF).
             base_pose: T_world_base (4x4); identity by default.
             spheres: a sphere model, a sphere TOML file, or None to generate one from the
@@ -115,8 +116,11 @@ class Arm:
             joint_limits: per joint ``{"velocity": .., "effort": ..}`` [rad/s or m/s, N m or N]
                 replacing the URDF's (or supplying them where the URDF has none).
         """
-        path = Path(path)
-        urdf = UrdfModel.load(path)
+        if isinstance(path, UrdfModel):
+            urdf, path = path, Path(path.where)
+        else:
+            path = Path(path)
+            urdf = UrdfModel.load(path)
         text, continuous = _continuous_as_revolute(urdf)
         try:
             full = pin.buildModelFromXML(text)

@@ -54,6 +54,13 @@ class ArmLayout:
     # {"acceleration": [rad/s^2], "jerk": [rad/s^3]} of the command (replacing ControlParams' lists when
     # every chain joint has them)
     joint_limits: dict[str, dict[str, float]] = field(default_factory=dict)
+    gripper: str = "urdf"  # [arm_a] only: "urdf" | "auto" | "none" (hsc.tool_mount)
+    camera: str = "urdf"  # [arm_b] only: "urdf" | "auto" (hsc.tool_mount)
+
+    @property
+    def mounts(self) -> bool:
+        """Whether the gripper or camera option changes the URDF (hsc.tool_mount)."""
+        return self.gripper != "urdf" or self.camera != "urdf"
 
 
 @dataclass(frozen=True)
@@ -85,7 +92,9 @@ class SceneLayout:
 TOP_KEYS = frozenset({"name", "arm_a", "arm_b", "obstacle", "object", "configuration", "roles",
                       "camera"})  # [camera.<name>]: fixed cameras (hsc.sim.scene_cameras)
 ARM_KEYS = frozenset({"urdf", "spheres", "tool_frame", "flange_frame", "base_xyz", "base_rpy",
-                      "environment_exclude_links", "locked_joints", "joint_limits"})
+                      "environment_exclude_links", "locked_joints", "joint_limits", "gripper", "camera"})
+GRIPPER_OPTIONS = ("urdf", "auto", "none")  # [arm_a] gripper (hsc.tool_mount)
+CAMERA_OPTIONS = ("urdf", "auto")  # [arm_b] camera (hsc.tool_mount)
 ROLE_KEYS = frozenset({"grasp", "target"})
 JOINT_LIMIT_KEYS = frozenset({"velocity", "effort", "acceleration", "jerk"})
 OBSTACLE_KEYS = {"plane": frozenset({"type", "name", "point", "normal"}),
@@ -145,7 +154,17 @@ def _arm(data: Any, where: str, folder: Path) -> ArmLayout:
     locked = data.get("locked_joints", {})
     if not isinstance(locked, dict) or not all(isinstance(v, int | float) for v in locked.values()):
         raise LayoutError(f"{where}.locked_joints must map joint names to numbers")
+    mounts = {}
+    for key, options, arm in (("gripper", GRIPPER_OPTIONS, "arm_a"), ("camera", CAMERA_OPTIONS, "arm_b")):
+        if key not in data:
+            continue
+        if where != arm:
+            raise LayoutError(f"[{where}] {key}: only [{arm}] has a {key} option")
+        if data[key] not in options:
+            raise LayoutError(f"{where}.{key} must be one of {', '.join(options)}, got {data[key]!r}")
+        mounts[key] = str(data[key])
     return ArmLayout(
+        **mounts,
         urdf=_resolve(str(_string(data, "urdf", where)), folder, where),
         joint_limits=_joint_limits(data.get("joint_limits", {}), f"{where}.joint_limits"),
         spheres=_resolve(spheres, folder, where) if spheres else None,
@@ -228,7 +247,8 @@ def _object(name: str, data: Any) -> SceneObject:
 
 # keys a layout may omit, so an override may add them
 _OPTIONAL_KEYS = {"base_rpy", "spheres", "flange_frame", "environment_exclude_links", "locked_joints",
-                  "rpy", "mass", "friction", "name", "joint_limits", "roles", "grasp", "target"}
+                  "rpy", "mass", "friction", "name", "joint_limits", "roles", "grasp", "target",
+                  "gripper", "camera"}
 
 
 def apply_overrides(raw: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:

@@ -22,6 +22,10 @@ the paper has them, with ``[roles]`` naming the two. What depends on the arms:
   15 and 750 for the others), sized to the arm whatever its number of joints.
 - **Fingers.** Joints of A off its tool chain (a gripper) are locked open (upper limit) and
   their links left out of h_E, as the paper's fingers are (they touch what lies on the belt).
+  When A's URDF has none (a bare flange such as the UR5's ``tool0``), the cell says
+  ``gripper = "auto"``: the paper's parallel gripper is mounted on the tool frame
+  (:mod:`hsc.tool_mount`), A's tool frame is then its ``gripper_tcp``, and its fingers are
+  locked open and left out of h_E the same way.
 
 The user edits the file afterwards (positions, objects, more configurations).
 """
@@ -41,6 +45,7 @@ from hsc.errors import HscError, LayoutError
 from hsc.ik import solve_tool_pose_restarts
 from hsc.layout import PAPER_LAYOUT, load_layout
 from hsc.robots import ROBOTS_DIR
+from hsc.tool_mount import finger_joints, mounted_urdf
 from hsc.urdf_model import UrdfModel
 
 BELT_TOP = 0.2  # [m] the paper's belt top
@@ -128,10 +133,16 @@ def init_cell(arm_a: ArmChoice, out: Path, arm_b: ArmChoice | None = None) -> st
     """The TOML text of a starting cell (module docstring); URDF paths relative to ``out``'s folder."""
     folder = out.absolute().parent
     urdf_a = UrdfModel.load(arm_a.urdf)
-    chain_a = {j.name for j in urdf_a.chain_to(arm_a.tool)} if arm_a.tool in urdf_a.links else set()
-    fingers = [j for j in urdf_a.joints() if j.moving and j.name not in chain_a]
+    fingers = finger_joints(urdf_a, arm_a.tool) if arm_a.tool in urdf_a.links else ()
+    gripper = "urdf"
+    model_a: Path | UrdfModel = arm_a.urdf
+    tool_a = arm_a.tool
+    if arm_a.tool in urdf_a.links and not fingers:  # a bare flange: mount the parallel gripper (hsc.tool_mount)
+        gripper = "auto"
+        model_a, tool_a = mounted_urdf(urdf_a, arm_a.tool, gripper=gripper)
+        fingers = finger_joints(model_a, tool_a)
     locked = {j.name: (j.upper if math.isfinite(j.upper) else 0.0) for j in fingers}
-    a0 = Arm.from_urdf(arm_a.urdf, tool_frame=arm_a.tool, name="A", locked_joints=locked)
+    a0 = Arm.from_urdf(model_a, tool_frame=tool_a, name="A", locked_joints=locked)
     b0 = Arm.from_urdf(arm_b.urdf, tool_frame=arm_b.tool, name="B") if arm_b is not None else None
     reach_a, reach_b = reach(a0), (reach(b0) if b0 is not None else 0.0)
     failure: HscError | None = None
@@ -139,6 +150,8 @@ def init_cell(arm_a: ArmChoice, out: Path, arm_b: ArmChoice | None = None) -> st
         table_a: dict[str, object] = {"urdf": _relative(arm_a.urdf, folder), "tool_frame": arm_a.tool,
                                       "base_xyz": [CUBE[0] - 0.2, -max(share * reach_a, MIN_SETBACK), 0.0],
                                       "base_rpy": [0.0, 0.0, math.pi / 2]}
+        if gripper != "urdf":
+            table_a["gripper"] = gripper
         table_a["joint_limits"] = _rate_table(a0)
         if locked:
             table_a["locked_joints"] = locked

@@ -15,6 +15,8 @@ from hsc.errors import LayoutError
 from hsc.floor_contact import exclude_always_touching
 from hsc.layout import ArmLayout, SceneLayout, load_layout
 from hsc.params import SystemParams
+from hsc.tool_mount import layout_urdf
+from hsc.urdf_model import UrdfModel
 
 
 @dataclass
@@ -43,9 +45,17 @@ class DualArmSystem:
 
 
 def arm_from_layout(layout: ArmLayout, name: str) -> Arm:
-    return Arm.from_urdf(layout.urdf, tool_frame=layout.tool_frame, base_pose=layout.T_world_base,
+    """The arm of a layout table; with a ``gripper``/``camera`` option, the URDF augmented by
+    :mod:`hsc.tool_mount` (the plant reads the same ``Arm.urdf``)."""
+    urdf: Path | UrdfModel = layout.urdf
+    tool, locked = layout.tool_frame, layout.locked_joints
+    if layout.mounts:
+        urdf, tool = layout_urdf(layout.urdf, layout.tool_frame, layout.gripper, layout.camera, locked)
+        moving = {j.name for j in urdf.joints() if j.moving}
+        locked = {k: v for k, v in locked.items() if k in moving}  # welded fingers ("none") are no joints now
+    return Arm.from_urdf(urdf, tool_frame=tool, base_pose=layout.T_world_base,
                          spheres=layout.spheres, name=name, flange_frame=layout.flange_frame,
-                         locked_joints=layout.locked_joints,
+                         locked_joints=locked,
                          environment_exclude_links=layout.environment_exclude_links,
                          joint_limits=layout.joint_limits)
 

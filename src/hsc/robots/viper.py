@@ -140,8 +140,9 @@ def _fixed_joint(robot: ET.Element, name: str, parent: str, child: str, T: np.nd
     ET.SubElement(joint, "child", link=child)
 
 
-def _gripper(robot: ET.Element) -> None:
-    """A 2-finger parallel gripper about the size of a Robotiq 2F-85, on the flange.
+def _gripper(robot: ET.Element, parent: str = "flange") -> None:
+    """A 2-finger parallel gripper about the size of a Robotiq 2F-85, on the flange (or link ``parent``;
+    :mod:`hsc.tool_mount` puts it on a vendor arm's tool frame).
 
     Body 0.085 m long, fingers 0.055 m long with a 0.085 m stroke; TCP between the finger pads,
     0.135 m from the flange. The finger joints are prismatic (opening per finger, 0..0.0425 m);
@@ -149,7 +150,7 @@ def _gripper(robot: ET.Element) -> None:
     """
     body = ET.SubElement(robot, "link", name="gripper_body")
     _add_collision(body, Cylinder((0, 0, 0.0), (0, 0, 0.085), 0.045))
-    _fixed_joint(robot, "flange_to_gripper", "flange", "gripper_body", np.eye(4))
+    _fixed_joint(robot, f"{parent}_to_gripper", parent, "gripper_body", np.eye(4))
     for side, sign in (("left", 1.0), ("right", -1.0)):
         finger = ET.SubElement(robot, "link", name=f"finger_{side}")
         _add_collision(finger, Box((0.0, 0.0, 0.0275), (0.012, 0.022, 0.055)))
@@ -164,11 +165,11 @@ def _gripper(robot: ET.Element) -> None:
                  homogeneous(np.eye(3), np.array([0.0, 0.0, 0.135])))
 
 
-def _camera(robot: ET.Element) -> None:
-    """A camera body on the flange, optical frame at its front face (z = optical axis)."""
+def _camera(robot: ET.Element, parent: str = "flange") -> None:
+    """A camera body on the flange (or link ``parent``), optical frame at its front face (z = optical axis)."""
     body = ET.SubElement(robot, "link", name="camera_body")
     _add_collision(body, Box((0.0, 0.0, 0.04), (0.07, 0.06, 0.08)))
-    _fixed_joint(robot, "flange_to_camera", "flange", "camera_body", np.eye(4))
+    _fixed_joint(robot, f"{parent}_to_camera", parent, "camera_body", np.eye(4))
     ET.SubElement(robot, "link", name="camera_optical")
     _fixed_joint(robot, "camera_to_optical", "camera_body", "camera_optical",
                  homogeneous(np.eye(3), np.array([0.0, 0.0, 0.08])))

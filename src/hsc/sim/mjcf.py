@@ -66,6 +66,7 @@ from hsc.layout import ArmLayout, SceneLayout
 from hsc.sim.config import ServoGains, SimRates
 from hsc.sim.markers import add_markers
 from hsc.sim.scene_cameras import add_scene_cameras
+from hsc.tool_mount import layout_urdf
 from hsc.urdf_model import JointInfo, UrdfModel
 from hsc.vision import CameraIntrinsics
 
@@ -113,13 +114,18 @@ def arm_spec(layout: ArmLayout, prefix: str, urdf: UrdfModel | None = None) -> A
 
     ``urdf``: the already loaded model of the arm (``Arm.urdf``), else the layout's file is read.
     The layout's ``joint_limits`` replace the URDF's velocity and effort limits."""
+    tool_frame = layout.tool_frame
+    if layout.mounts:  # the gripper or camera of hsc.tool_mount: the URDF text the Arm read too
+        mounted, tool_frame = layout_urdf(layout.urdf, layout.tool_frame, layout.gripper, layout.camera,
+                                          layout.locked_joints)
+        urdf = urdf or mounted
     urdf = urdf or UrdfModel.load(layout.urdf)
-    if layout.tool_frame not in urdf.links:
-        raise ModelError(f"{layout.urdf}: tool frame {layout.tool_frame!r} must be a link for the MuJoCo scene")
+    if tool_frame not in urdf.links:
+        raise ModelError(f"{layout.urdf}: tool frame {tool_frame!r} must be a link for the MuJoCo scene")
     overrides = getattr(layout, "joint_limits", {}) or {}
     joints = tuple(_with_limits(j, overrides.get(j.name, {})) for j in urdf.joints())
     by_name = {j.name: j for j in joints}
-    chain = tuple(by_name[j.name] for j in urdf.chain_to(layout.tool_frame) if j.moving)
+    chain = tuple(by_name[j.name] for j in urdf.chain_to(tool_frame) if j.moving)
     on_chain = {j.name for j in chain}
     gripper = tuple(j for j in joints if j.moving and j.name not in on_chain)
     initial = {}
@@ -130,7 +136,7 @@ def arm_spec(layout: ArmLayout, prefix: str, urdf: UrdfModel | None = None) -> A
     roots = [b.name for b in spec.worldbody.bodies]
     if len(roots) != 1:
         raise ModelError(f"{layout.urdf}: MuJoCo's import gives {len(roots)} root bodies {roots}, expected one")
-    return ArmSpec(prefix, urdf, roots[0], np.array(layout.T_world_base, float), layout.tool_frame, chain,
+    return ArmSpec(prefix, urdf, roots[0], np.array(layout.T_world_base, float), tool_frame, chain,
                    gripper, initial)
 
 
