@@ -253,9 +253,8 @@ def test_fused_evaluate_with_a_seven_dof_arm(seven_dof_system):
         _assert_same_evaluation(seven_dof_system.cost.evaluate(ka, kb), seven_dof_system.cost.evaluate_by_term(ka, kb))
 
 
-def test_replaced_term_list_falls_back_to_the_terms(system):
-    """A cost whose term_list was replaced evaluates its terms one by one (the fused call only
-    knows the terms built by the constructor)."""
+def test_replaced_term_list_is_evaluated(system):
+    """A cost whose term_list was replaced evaluates the new list (re-planned, still fused)."""
     params = hsc.SystemParams()
     sys2 = hsc.DualArmSystem(system.arm_a, system.arm_b, system.environment, params, layout=system.layout)
     sys2.cost.term_list = sys2.cost.term_list[:4]

@@ -477,56 +477,55 @@ def _add(out, g):
 
 
 @_jit
-def constraint_cost(q_a, q_b, J_a, dJ_a, J_b, dJ_b, C_a, SJ_a, C_b, SJ_b, r_a, r_b, limits_a, limits_b,
-                    gamma, shapes, env_use_a, env_use_b, plane_points, plane_normals, box_centres, box_halves,
-                    box_rotations, use_environment, self_a, self_b, use_self):
-    """H (eq 6, extended by h_E and optional self-collision) in one call: the same per-term kernels
-    in the order of hsc.costs.ConstraintCost.term_list, summed in that order.
+def constraint_cost(snap_a, snap_b, data_a, data_b, obstacles, plan, shapes):
+    """H (eq 6, extended by h_E and optional self-collision) in one call: the built-in terms listed
+    in ``plan``, each by its own kernel, in the plan's order and summed in that order (so the result
+    equals summing the terms' ``evaluate`` one by one, to the last bit).
 
-    ``limits_*`` (3, n): q_min, q_max, joint scale; ``shapes`` (5, 4): the barrier (rho, alpha,
-    beta, floor) of h_J, h_S, h_C, h_E, self-collision; ``self_*`` (2, P): listed sphere pairs.
-    Returns H, dH/dq_a, dH/dq_b and per-term values, margins and violation flags.
+    ``snap_*``: (q, J_tool, dJ_tool_dq, sphere_centres, sphere_jacobians) of one arm's snapshot;
+    ``data_*``: (sphere radii (S,), limits (3, n) = q_min, q_max, joint scale, gamma (6,),
+    environment mask (S,), self-collision pairs (2, P)) of one arm; ``obstacles``: (plane points,
+    plane normals, box centres, box half extents, box rotations); ``plan`` (T, 2): term kind
+    (hsc.costs.FUSED_KINDS: 0 h_J, 1 h_S, 2 h_C, 3 h_E, 4 self-collision) and side (0 A, 1 B);
+    ``shapes`` (T, 4): each planned term's barrier (rho, alpha, beta, floor).
+    Returns H, dH/dq_a, dH/dq_b and per-term values, margins and violation flags (plan order).
     """
-    n_terms = 5 + (2 if use_environment else 0) + (2 if use_self else 0)
+    n_terms = plan.shape[0]
     values = np.empty(n_terms)
     margins = np.empty(n_terms)
     violated = np.empty(n_terms, dtype=np.bool_)
-    grad_a = np.zeros(q_a.size)
-    grad_b = np.zeros(q_b.size)
-    jl, sg, co, en, sc = shapes[0], shapes[1], shapes[2], shapes[3], shapes[4]
-    t = 0
-    for side in range(2):  # joint_limits_x, singularity_x
-        q, lim, J, dJ, grad = (q_a, limits_a, J_a, dJ_a, grad_a) if side == 0 else (q_b, limits_b, J_b, dJ_b, grad_b)
-        v, g, m = joint_limits(q, lim[0], lim[1], lim[2], jl[0], jl[1], jl[2], jl[3])
-        values[t], margins[t], violated[t] = v, m, m <= 0.0
-        _add(grad, g)
-        w, dw = manipulability(J, dJ, gamma)
-        f, df = barrier_scalar(w, sg[0], sg[1], sg[2], sg[3])
-        values[t + 1], margins[t + 1], violated[t + 1] = f, w, w <= sg[3]
-        _add(grad, df * dw)
-        t += 2
-    v, ga, gb, m = sphere_pairs(C_a, r_a, SJ_a, C_b, r_b, SJ_b, co[0], co[1], co[2], co[3])
-    values[t], margins[t], violated[t] = v, m, m <= 0.0
-    _add(grad_a, ga)
-    _add(grad_b, gb)
-    t += 1
-    if use_environment:
-        for side in range(2):
-            C, r, use, SJ, grad = (C_a, r_a, env_use_a, SJ_a, grad_a) if side == 0 else (C_b, r_b, env_use_b, SJ_b,
-                                                                                      grad_b)
-            v, g, m = environment(C, r, use, SJ, plane_points, plane_normals, box_centres, box_halves,
-                                  box_rotations, en[0], en[1], en[2], en[3])
+    grad_a = np.zeros(snap_a[0].size)
+    grad_b = np.zeros(snap_b[0].size)
+    planes, normals, box_c, box_h, box_r = obstacles
+    for t in range(n_terms):
+        kind, side = plan[t, 0], plan[t, 1]
+        sh = shapes[t]
+        q, J, dJ, C, SJ = snap_a if side == 0 else snap_b
+        r, lim, gamma, use, pairs = data_a if side == 0 else data_b
+        grad = grad_a if side == 0 else grad_b
+        if kind == 0:
+            v, g, m = joint_limits(q, lim[0], lim[1], lim[2], sh[0], sh[1], sh[2], sh[3])
             values[t], margins[t], violated[t] = v, m, m <= 0.0
             _add(grad, g)
-            t += 1
-    if use_self:
-        for side in range(2):
-            C, r, SJ, pairs, grad = (C_a, r_a, SJ_a, self_a, grad_a) if side == 0 else (C_b, r_b, SJ_b, self_b,
-                                                                                     grad_b)
-            v, g, m = listed_pairs(C, r, SJ, pairs[0], pairs[1], sc[0], sc[1], sc[2], sc[3])
+        elif kind == 1:
+            w, dw = manipulability(J, dJ, gamma)
+            f, df = barrier_scalar(w, sh[0], sh[1], sh[2], sh[3])
+            values[t], margins[t], violated[t] = f, w, w <= sh[3]
+            _add(grad, df * dw)
+        elif kind == 2:
+            v, ga, gb, m = sphere_pairs(snap_a[3], data_a[0], snap_a[4], snap_b[3], data_b[0], snap_b[4],
+                                        sh[0], sh[1], sh[2], sh[3])
+            values[t], margins[t], violated[t] = v, m, m <= 0.0
+            _add(grad_a, ga)
+            _add(grad_b, gb)
+        elif kind == 3:
+            v, g, m = environment(C, r, use, SJ, planes, normals, box_c, box_h, box_r, sh[0], sh[1], sh[2], sh[3])
             values[t], margins[t], violated[t] = v, m, m <= 0.0
             _add(grad, g)
-            t += 1
+        else:
+            v, g, m = listed_pairs(C, r, SJ, pairs[0], pairs[1], sh[0], sh[1], sh[2], sh[3])
+            values[t], margins[t], violated[t] = v, m, m <= 0.0
+            _add(grad, g)
     total = 0.0
     for k in range(n_terms):
         total += values[k]

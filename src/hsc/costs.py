@@ -17,6 +17,7 @@ keep pointing away from it, and the term reports ``violated``. No finite differe
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import cast
 
@@ -238,75 +239,197 @@ class CostEvaluation:
         return any(self.violated.values())
 
 
+FUSED_KINDS: dict[type[CostTerm], int] = {JointLimitCost: 0, SingularityCost: 1, CollisionCost: 2,
+                                           EnvironmentCost: 3, SelfCollisionCost: 4}
+"""Built-in term types the compiled kernel evaluates (by exact type: a subclass is a user term)."""
+
+
+def default_terms(arm_a: Arm, arm_b: Arm, environment: Environment, params: CostParams) -> list[CostTerm]:
+    """The terms of H for ``params`` (eq 6 extended): h_J and h_S of both arms, h_C, h_E per arm
+    when ``use_environment`` and there are obstacles, self-collision per arm when enabled."""
+    pairs = ((arm_a, arm_b), (arm_b, arm_a))
+    terms: list[CostTerm] = []
+    for side, (arm, other) in enumerate(pairs):
+        terms.append(JointLimitCost(side, arm, other, params.joint_limits))
+        terms.append(SingularityCost(side, arm, other, params.singularity))
+    terms.append(CollisionCost(arm_a, arm_b, params.collision))
+    if params.use_environment and environment.obstacles:
+        terms += [EnvironmentCost(s, arm, other, environment, params.environment)
+                  for s, (arm, other) in enumerate(pairs)]
+    if params.self_collision.enabled:
+        terms += [SelfCollisionCost(s, arm, other, params.self_collision) for s, (arm, other) in enumerate(pairs)]
+    return terms
+
+
+def unique_names(terms: Sequence[CostTerm]) -> tuple[str, ...]:
+    """Each term's name; a name met again gets ``#2``, ``#3``, ... so per-term results stay apart."""
+    seen: dict[str, int] = {}
+    names = []
+    for term in terms:
+        seen[term.name] = seen.get(term.name, 0) + 1
+        names.append(term.name if seen[term.name] == 1 else f"{term.name}#{seen[term.name]}")
+    return tuple(names)
+
+
+class _FusedPlan:
+    """Which terms of a list the compiled kernel evaluates, and its fixed inputs.
+
+    A built-in term is fused when its data agree with its arm's slot (the first term of that kind
+    and side fills the slot; radii and dof must be the cost's arms'); any other term (a user term,
+    a built-in subclass, a built-in built for other arms or other obstacles) is evaluated by its
+    own ``evaluate`` beside the kernel.
+    """
+
+    def __init__(self, arms: tuple[Arm, Arm], terms: Sequence[CostTerm]) -> None:
+        slots: list[dict[str, object]] = [{}, {}]
+        obstacles: tuple[np.ndarray, ...] | None = None
+        plan, shapes, fused = [], [], []
+        for index, term in enumerate(terms):
+            kind = FUSED_KINDS.get(type(term))
+            entry = None if kind is None else self._entry(kind, term, arms)
+            if entry is None:
+                continue
+            side, wanted, term_obstacles = entry
+            if term_obstacles is not None:
+                obstacles = term_obstacles if obstacles is None else obstacles
+                if not all(np.array_equal(x, y) for x, y in zip(obstacles, term_obstacles, strict=True)):
+                    continue
+            slot = slots[side]
+            if not all(np.array_equal(slot.setdefault(k, v), v) for k, v in wanted.items()):  # type: ignore[arg-type]
+                continue
+            plan.append((kind, side))
+            shapes.append(cast(tuple, term.shape))  # type: ignore[attr-defined]
+            fused.append(index)
+        self.indices = tuple(fused)
+        self.plan = np.array(plan, dtype=np.int64).reshape(-1, 2)
+        self.shapes = np.array(shapes, dtype=float).reshape(-1, 4)
+        self.data = tuple(self._data(arm, slot) for arm, slot in zip(arms, slots, strict=True))
+        self.obstacles = obstacles or (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
+                                       np.zeros((0, 3, 3)))
+
+    @staticmethod
+    def _entry(kind: int, term: CostTerm, arms: tuple[Arm, Arm]
+               ) -> tuple[int, dict[str, np.ndarray], tuple[np.ndarray, ...] | None] | None:
+        """(side, slot data the term needs, its obstacles) or None when it cannot be fused."""
+        if kind == 2:
+            c = cast(CollisionCost, term)
+            same = (np.array_equal(c.radii_a, arms[0].sphere_radii) and np.array_equal(c.radii_b, arms[1].sphere_radii))
+            return (0, {}, None) if same else None
+        side = cast(int, term.side)  # type: ignore[attr-defined]
+        arm = arms[side]
+        if kind == 0:
+            j = cast(JointLimitCost, term)
+            if j.q_min.size != arm.dof or cast(Arm, arms[1 - side]).dof != j.other_dof:
+                return None
+            return side, {"limits": np.array([j.q_min, j.q_max, j.scale])}, None
+        if kind == 1:
+            g = cast(SingularityCost, term)
+            return (side, {"gamma": g.gamma}, None) if arms[1 - side].dof == g.other_dof else None
+        radii = cast("EnvironmentCost | SelfCollisionCost", term).radii
+        if not np.array_equal(radii, arm.sphere_radii) or arms[1 - side].dof != term.other_dof:  # type: ignore[attr-defined]
+            return None
+        if kind == 3:
+            e = cast(EnvironmentCost, term)
+            return side, {"use": e.use}, (e.plane_points, e.plane_normals, e.box_centres, e.box_halves,
+                                          e.box_rotations)
+        s = cast(SelfCollisionCost, term)
+        return side, {"pairs": np.array([s.first, s.second], dtype=np.intp).reshape(2, -1)}, None
+
+    @staticmethod
+    def _data(arm: Arm, slot: dict[str, object]) -> tuple[np.ndarray, ...]:
+        n, n_spheres = arm.dof, arm.sphere_radii.size
+        return (arm.sphere_radii,
+                cast(np.ndarray, slot.get("limits", np.zeros((3, n)))),
+                cast(np.ndarray, slot.get("gamma", np.ones(6))),
+                cast(np.ndarray, slot.get("use", np.zeros(n_spheres, dtype=bool))),
+                cast(np.ndarray, slot.get("pairs", np.zeros((2, 0), dtype=np.intp))))
+
+
 class ConstraintCost:
-    """H(q_a, q_b) (eq 6): h_J and h_S of both arms, h_C, plus h_E per arm (and self-collision
-    when enabled), from shared kinematic snapshots."""
+    """H(q_a, q_b) (eq 6): the sum of a list of :class:`CostTerm` from shared kinematic snapshots.
 
-    def __init__(self, arm_a: Arm, arm_b: Arm, environment: Environment, params: CostParams) -> None:
+    ``terms`` default to :func:`default_terms` (h_J and h_S of both arms, h_C, plus h_E per arm and
+    self-collision when enabled); any list works, in any order, a term may appear twice, and user
+    terms (any :class:`CostTerm`) are summed in beside the built-in ones. ``term_list`` is the list
+    in use (assigning it re-plans the evaluation).
+    """
+
+    def __init__(self, arm_a: Arm, arm_b: Arm, environment: Environment, params: CostParams,
+                 terms: Sequence[CostTerm] | None = None) -> None:
         self.arm_a, self.arm_b, self.params = arm_a, arm_b, params
-        terms: list[CostTerm] = []
-        for side, (arm, other) in enumerate(((arm_a, arm_b), (arm_b, arm_a))):
-            terms.append(JointLimitCost(side, arm, other, params.joint_limits))
-            terms.append(SingularityCost(side, arm, other, params.singularity))
-        terms.append(CollisionCost(arm_a, arm_b, params.collision))
-        if params.use_environment and environment.obstacles:
-            for side, (arm, other) in enumerate(((arm_a, arm_b), (arm_b, arm_a))):
-                terms.append(EnvironmentCost(side, arm, other, environment, params.environment))
-        if params.self_collision.enabled:
-            for side, (arm, other) in enumerate(((arm_a, arm_b), (arm_b, arm_a))):
-                terms.append(SelfCollisionCost(side, arm, other, params.self_collision))
-        self.term_list = tuple(terms)
-        self._fused = self._fused_arguments(params)
+        chosen = default_terms(arm_a, arm_b, environment, params) if terms is None else list(terms)
+        for term in chosen:
+            if not isinstance(term, CostTerm):
+                raise TypeError(f"a cost term must be a hsc.costs.CostTerm, not {type(term).__name__}")
+        self.term_list = tuple(chosen)
 
-    def _fused_arguments(self, params: CostParams) -> tuple:
-        """The fixed arrays of _kernels.constraint_cost, built once from the term objects."""
-        terms = {t.name: t for t in self.term_list}
-        jl_a = cast(JointLimitCost, terms["joint_limits_a"])
-        jl_b = cast(JointLimitCost, terms["joint_limits_b"])
-        singularity_a = cast(SingularityCost, terms["singularity_a"])
-        env_a = cast("EnvironmentCost | None", terms.get("environment_a"))
-        env_b = cast("EnvironmentCost | None", terms.get("environment_b"))
-        self_a = cast("SelfCollisionCost | None", terms.get("self_collision_a"))
-        self_b = cast("SelfCollisionCost | None", terms.get("self_collision_b"))
-        no_pairs = np.zeros((2, 0), dtype=np.intp)
-        if env_a is not None and env_b is not None:
-            obstacles = (env_a.plane_points, env_a.plane_normals, env_a.box_centres, env_a.box_halves,
-                         env_a.box_rotations)
-            env_use = (env_a.use, env_b.use)
-        else:
-            obstacles = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)))
-            env_use = (np.zeros(0, dtype=bool), np.zeros(0, dtype=bool))
-        shapes = np.array([_shape(params.joint_limits), _shape(params.singularity), _shape(params.collision),
-                           _shape(params.environment), _shape(params.self_collision)])
-        return (
-            self.arm_a.sphere_radii, self.arm_b.sphere_radii,
-            np.array([jl_a.q_min, jl_a.q_max, jl_a.scale]), np.array([jl_b.q_min, jl_b.q_max, jl_b.scale]),
-            singularity_a.gamma, shapes, *env_use, *obstacles, env_a is not None,
-            no_pairs if self_a is None else np.array([self_a.first, self_a.second], dtype=np.intp),
-            no_pairs if self_b is None else np.array([self_b.first, self_b.second], dtype=np.intp),
-            self_a is not None,
-        ), self.term_list, tuple(t.name for t in self.term_list)
+    @property
+    def term_list(self) -> tuple[CostTerm, ...]:
+        """The terms of H in use, in the order of the per-term results."""
+        return self._term_list
+
+    @term_list.setter
+    def term_list(self, terms: Sequence[CostTerm]) -> None:
+        self._term_list = tuple(terms)
+        self._names = unique_names(self._term_list)
+        self._plan = _FusedPlan((self.arm_a, self.arm_b), self._term_list)
+        fused = set(self._plan.indices)
+        self._others = tuple(i for i in range(len(self._term_list)) if i not in fused)
 
     @property
     def names(self) -> tuple[str, ...]:
-        return tuple(t.name for t in self.term_list)
+        """Per-term result keys: each term's name, repeats suffixed ``#2``, ``#3``, ..."""
+        return self._names
 
     def evaluate(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> CostEvaluation:
         """H, gradients and per-term details from two snapshots (no kinematics recomputed).
 
-        One compiled call (_kernels.constraint_cost) runs the terms' kernels in the order of
-        ``term_list``; it equals summing each term's ``evaluate`` (the reference, used here
-        if ``term_list`` was replaced) without a Python round trip per term.
+        One compiled call (_kernels.constraint_cost) evaluates the built-in terms of ``term_list``
+        in their order; the other terms' ``evaluate`` are added beside it. With built-in terms only
+        the result equals :meth:`evaluate_by_term` to the last bit; with user terms H is summed in
+        list order and the gradients equal it to rounding (the fused part is added first).
         """
-        fixed, fused_terms, names = self._fused
-        if self.term_list is not fused_terms:
-            return self.evaluate_by_term(kin_a, kin_b)
-        total, grad_a, grad_b, values, margins, violated = _kernels.constraint_cost(
-            kin_a.q, kin_b.q, kin_a.J_tool, kin_a.dJ_tool_dq, kin_b.J_tool, kin_b.dJ_tool_dq,
-            kin_a.sphere_centres, kin_a.sphere_jacobians, kin_b.sphere_centres, kin_b.sphere_jacobians, *fixed)
-        return CostEvaluation(total, grad_a, grad_b, dict(zip(names, values.tolist(), strict=True)),
-                              dict(zip(names, margins.tolist(), strict=True)),
-                              dict(zip(names, violated.tolist(), strict=True)))
+        plan, names = self._plan, self._names
+        if not self._others:
+            total, grad_a, grad_b, values, margins, violated = self._fused(kin_a, kin_b)
+            return CostEvaluation(total, grad_a, grad_b, dict(zip(names, values.tolist(), strict=True)),
+                                  dict(zip(names, margins.tolist(), strict=True)),
+                                  dict(zip(names, violated.tolist(), strict=True)))
+        n = len(names)
+        value_of, margin_of, flag_of = [0.0] * n, [0.0] * n, [False] * n
+        if plan.indices:
+            _, grad_a, grad_b, values, margins, violated = self._fused(kin_a, kin_b)
+            for k, i in enumerate(plan.indices):
+                value_of[i], margin_of[i], flag_of[i] = float(values[k]), float(margins[k]), bool(violated[k])
+        else:
+            grad_a, grad_b = np.zeros(self.arm_a.dof), np.zeros(self.arm_b.dof)
+        for i in self._others:
+            r = self._checked(self._term_list[i], kin_a, kin_b)
+            grad_a += r.grad_a
+            grad_b += r.grad_b
+            value_of[i], margin_of[i], flag_of[i] = r.value, r.margin, r.violated
+        total = 0.0
+        for v in value_of:
+            total += v
+        return CostEvaluation(total, grad_a, grad_b, dict(zip(names, value_of, strict=True)),
+                              dict(zip(names, margin_of, strict=True)), dict(zip(names, flag_of, strict=True)))
+
+    def _fused(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> tuple:
+        plan = self._plan
+        return _kernels.constraint_cost(
+            (kin_a.q, kin_a.J_tool, kin_a.dJ_tool_dq, kin_a.sphere_centres, kin_a.sphere_jacobians),
+            (kin_b.q, kin_b.J_tool, kin_b.dJ_tool_dq, kin_b.sphere_centres, kin_b.sphere_jacobians),
+            plan.data[0], plan.data[1], plan.obstacles, plan.plan, plan.shapes)
+
+    def _checked(self, term: CostTerm, kin_a: ArmKinematics, kin_b: ArmKinematics) -> TermValue:
+        """A term's result with its shapes and finiteness checked (a clear error, never a NaN H)."""
+        r = term.evaluate(kin_a, kin_b)
+        if np.shape(r.grad_a) != (self.arm_a.dof,) or np.shape(r.grad_b) != (self.arm_b.dof,):
+            raise ValueError(f"cost term {term.name!r}: gradients of shape {np.shape(r.grad_a)}, "
+                             f"{np.shape(r.grad_b)}, expected ({self.arm_a.dof},), ({self.arm_b.dof},)")
+        if not (np.isfinite(r.value) and np.isfinite(r.grad_a).all() and np.isfinite(r.grad_b).all()):
+            raise ValueError(f"cost term {term.name!r}: non-finite value or gradient")
+        return r
 
     def evaluate_by_term(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> CostEvaluation:
         """:meth:`evaluate` as the sum of each term's ``evaluate``, one Python call per term."""
@@ -314,12 +437,12 @@ class ConstraintCost:
         grad_b = np.zeros(self.arm_b.dof)
         values, margins, violated = {}, {}, {}
         total = 0.0
-        for term in self.term_list:
-            r = term.evaluate(kin_a, kin_b)
+        for name, term in zip(self._names, self._term_list, strict=True):
+            r = self._checked(term, kin_a, kin_b)
             total += r.value
             grad_a += r.grad_a
             grad_b += r.grad_b
-            values[term.name], margins[term.name], violated[term.name] = r.value, r.margin, r.violated
+            values[name], margins[name], violated[name] = r.value, r.margin, r.violated
         return CostEvaluation(total, grad_a, grad_b, values, margins, violated)
 
     def evaluate_q(self, q_a: np.ndarray, q_b: np.ndarray) -> CostEvaluation:

@@ -345,7 +345,7 @@ class TickLog:
         rows["qdot_a_cmd"].append(record.qdot_a)
         rows["qdot_b_cmd"].append(record.qdot_b)
         rows["H"].append(cost.value)
-        rows["d_min"].append(cost.margins["collision_ab"])
+        rows["d_min"].append(cost.margins.get("collision_ab", float("inf")))  # inf: no h_C term
         rows["mode"].append(command.mode.value)
         rows["status"].append(int(command.status))
         rows["device_lost"].append(record.device_lost)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -9,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from hsc.arm import Arm
-from hsc.costs import ConstraintCost
+from hsc.costs import ConstraintCost, CostTerm
 from hsc.environment import Environment
 from hsc.errors import LayoutError
 from hsc.floor_contact import exclude_always_touching
@@ -28,11 +29,12 @@ class DualArmSystem:
     environment: Environment = field(default_factory=Environment)
     params: SystemParams = field(default_factory=SystemParams)
     layout: SceneLayout | None = None
+    terms: Sequence[CostTerm] | None = None  # H's terms; None: costs.default_terms for params.cost
 
     def __post_init__(self) -> None:
         for arm in (self.arm_a, self.arm_b):  # links in an obstacle at every configuration leave h_E
             exclude_always_touching(arm, self.environment)
-        self.cost = ConstraintCost(self.arm_a, self.arm_b, self.environment, self.params.cost)
+        self.cost = ConstraintCost(self.arm_a, self.arm_b, self.environment, self.params.cost, self.terms)
 
     def configuration(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """Named configuration (q_a, q_b) of the layout."""
