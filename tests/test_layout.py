@@ -193,3 +193,29 @@ def test_joint_limits_replace_the_urdf_velocity_and_effort() -> None:
     j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "A/joint1")
     a = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "A/joint1/target")
     assert tuple(model.jnt_actfrcrange[j]) == (-40.0, 40.0) and tuple(model.actuator_ctrlrange[a]) == (-0.5, 0.5)
+
+
+def test_torque_limits_follow_the_layout():
+    """The paper scene's plant has no joint torque limits (the Viper URDFs' effort is a placeholder);
+    the same scene with the layout's default limits each arm joint to its URDF effort."""
+    import copy
+
+    import mujoco
+
+    from hsc.layout import load_layout, parse_layout
+    from hsc.sim.scene import build_scene
+
+    paper = load_layout()
+    folder = PAPER_LAYOUT.parent
+    assert paper.arm_a.torque_limits is False and paper.arm_b.torque_limits is False
+    model = build_scene(paper).model
+    arm_joints = [j for j in range(model.njnt) if model.joint(j).name.startswith(("A/", "B/"))]
+    assert not any(model.jnt_actfrclimited[j] == mujoco.mjtLimited.mjLIMITED_TRUE for j in arm_joints)
+    raw = copy.deepcopy(paper.raw)
+    del raw["arm_a"]["torque_limits"]
+    limited = build_scene(parse_layout(raw, folder)).model
+    a_chain = [j for j in range(limited.njnt) if limited.joint(j).name.startswith("A/joint")]
+    assert a_chain and all(limited.jnt_actfrclimited[j] == mujoco.mjtLimited.mjLIMITED_TRUE for j in a_chain)
+    assert all(limited.jnt_actfrcrange[j][1] == 100.0 for j in a_chain)
+    with pytest.raises(LayoutError, match="torque_limits must be true or false"):
+        parse_layout({**raw, "arm_a": {**raw["arm_a"], "torque_limits": "no"}}, folder)

@@ -56,6 +56,7 @@ class ArmLayout:
     joint_limits: dict[str, dict[str, float]] = field(default_factory=dict)
     gripper: str = "urdf"  # [arm_a] only: "urdf" | "auto" | "none" (hsc.tool_mount)
     camera: str = "urdf"  # [arm_b] only: "urdf" | "auto" (hsc.tool_mount)
+    torque_limits: bool = True  # the plant limits joint torques to the URDF's (or joint_limits') effort
 
     @property
     def mounts(self) -> bool:
@@ -92,7 +93,8 @@ class SceneLayout:
 TOP_KEYS = frozenset({"name", "arm_a", "arm_b", "obstacle", "object", "configuration", "roles",
                       "camera"})  # [camera.<name>]: fixed cameras (hsc.sim.scene_cameras)
 ARM_KEYS = frozenset({"urdf", "spheres", "tool_frame", "flange_frame", "base_xyz", "base_rpy",
-                      "environment_exclude_links", "locked_joints", "joint_limits", "gripper", "camera"})
+                      "environment_exclude_links", "locked_joints", "joint_limits", "gripper", "camera",
+                      "torque_limits"})
 GRIPPER_OPTIONS = ("urdf", "auto", "none")  # [arm_a] gripper (hsc.tool_mount)
 CAMERA_OPTIONS = ("urdf", "auto")  # [arm_b] camera (hsc.tool_mount)
 ROLE_KEYS = frozenset({"grasp", "target"})
@@ -163,7 +165,11 @@ def _arm(data: Any, where: str, folder: Path) -> ArmLayout:
         if data[key] not in options:
             raise LayoutError(f"{where}.{key} must be one of {', '.join(options)}, got {data[key]!r}")
         mounts[key] = str(data[key])
+    torque_limits = data.get("torque_limits", True)
+    if not isinstance(torque_limits, bool):
+        raise LayoutError(f"{where}.torque_limits must be true or false, got {torque_limits!r}")
     return ArmLayout(
+        torque_limits=torque_limits,
         **mounts,
         urdf=_resolve(str(_string(data, "urdf", where)), folder, where),
         joint_limits=_joint_limits(data.get("joint_limits", {}), f"{where}.joint_limits"),
@@ -248,7 +254,7 @@ def _object(name: str, data: Any) -> SceneObject:
 # keys a layout may omit, so an override may add them
 _OPTIONAL_KEYS = {"base_rpy", "spheres", "flange_frame", "environment_exclude_links", "locked_joints",
                   "rpy", "mass", "friction", "name", "joint_limits", "roles", "grasp", "target",
-                  "gripper", "camera"}
+                  "gripper", "camera", "torque_limits"}
 
 
 def apply_overrides(raw: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:

@@ -123,7 +123,8 @@ def arm_spec(layout: ArmLayout, prefix: str, urdf: UrdfModel | None = None) -> A
     if tool_frame not in urdf.links:
         raise ModelError(f"{layout.urdf}: tool frame {tool_frame!r} must be a link for the MuJoCo scene")
     overrides = getattr(layout, "joint_limits", {}) or {}
-    joints = tuple(_with_limits(j, overrides.get(j.name, {})) for j in urdf.joints())
+    torque_limits = getattr(layout, "torque_limits", True)
+    joints = tuple(_with_limits(j, overrides.get(j.name, {}), torque_limits) for j in urdf.joints())
     by_name = {j.name: j for j in joints}
     chain = tuple(by_name[j.name] for j in urdf.chain_to(tool_frame) if j.moving)
     on_chain = {j.name for j in chain}
@@ -140,11 +141,14 @@ def arm_spec(layout: ArmLayout, prefix: str, urdf: UrdfModel | None = None) -> A
                    gripper, initial)
 
 
-def _with_limits(joint: JointInfo, limits: Mapping[str, float]) -> JointInfo:
-    if not limits:
+def _with_limits(joint: JointInfo, limits: Mapping[str, float], torque_limits: bool = True) -> JointInfo:
+    """The joint with the layout's velocity and effort; without ``torque_limits`` the URDF's effort is
+    no torque limit (infinite), an effort the layout gives still is."""
+    effort = float(limits.get("effort", joint.effort if torque_limits else math.inf))
+    if not limits and effort == joint.effort:
         return joint
     return JointInfo(joint.name, joint.type, joint.parent, joint.child, joint.lower, joint.upper,
-                     float(limits.get("velocity", joint.velocity)), float(limits.get("effort", joint.effort)))
+                     float(limits.get("velocity", joint.velocity)), effort)
 
 
 # --- small helpers ---------------------------------------------------------------------------
@@ -206,6 +210,8 @@ def _attach_arm(scene: mujoco.MjSpec, arm: ArmSpec, armature: float, fovy: float
             if math.isfinite(effort.get(jname, math.inf)):  # the URDF's effort (or the layout's), [N m or N]
                 mj_joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
                 mj_joint.actfrcrange = [-effort[jname], effort[jname]]
+            elif jname in effort:  # torque_limits = false: no limit, although MuJoCo's import sets one
+                mj_joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
             if joint is not None and joint.type == "continuous":
                 mj_joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
         if joint is not None and joint.name in gripper:
