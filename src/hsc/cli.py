@@ -14,9 +14,14 @@ import numpy as np
 
 from hsc.errors import HscError
 from hsc.outputs import check_out_folder
+from hsc.param_sets import DEFAULT_SET, parameter_set_names, resolve_params
 from hsc.params import SystemParams
 from hsc.population import POPULATION_TRIAL_FN, POPULATIONS
 from hsc.system import DualArmSystem, paper_system
+
+# every subcommand's --params: a shipped set's name or a TOML file (hsc.param_sets, docs/parameters.md)
+_PARAMS_HELP = (f"parameter set ({', '.join(parameter_set_names())}) or parameter TOML file; "
+                f"default: the set {DEFAULT_SET}")
 
 
 def _floats(text: str) -> np.ndarray:
@@ -27,7 +32,7 @@ def _floats(text: str) -> np.ndarray:
 
 
 def _cmd_cost(args: argparse.Namespace) -> int:
-    params = SystemParams.load(args.params) if args.params else SystemParams()
+    params, param_set = resolve_params(args.params)
     system = paper_system(params=params, layout=args.layout)
     q_a, q_b = system.configuration(args.config)
     if args.q_a is not None:
@@ -37,12 +42,14 @@ def _cmd_cost(args: argparse.Namespace) -> int:
     e = system.cost.evaluate_q(q_a, q_b)
     if args.json:
         print(json.dumps({
-            "configuration": args.config, "q_a": q_a.tolist(), "q_b": q_b.tolist(), "H": e.value,
+            "configuration": args.config, "param_set": param_set, "q_a": q_a.tolist(), "q_b": q_b.tolist(),
+            "H": e.value,
             "terms": e.terms, "margins": e.margins, "violated": e.violated,
             "grad_a": e.grad_a.tolist(), "grad_b": e.grad_b.tolist(),
         }, indent=2))
         return 0
-    print(f"scene {system.layout.name if system.layout else '?'}, configuration {args.config!r}")
+    print(f"scene {system.layout.name if system.layout else '?'}, configuration {args.config!r}, "
+          f"parameters {param_set}")
     print(f"  q_a [rad] = {np.array2string(q_a, precision=4)}")
     print(f"  q_b [rad] = {np.array2string(q_b, precision=4)}")
     print(f"  {'term':18s} {'value [J]':>12s} {'margin':>10s}  violated")
@@ -123,7 +130,7 @@ def _cmd_trial(args: argparse.Namespace) -> int:
     if args.perceive_a and args.vision == "truth":
         print("hsc trial: error: --perceive-a needs --vision ideal, tag or blob", file=sys.stderr)
         return 2
-    params = SystemParams.load(args.params) if args.params else None
+    params, param_set = resolve_params(args.params)
     system = _layout_system(args.layout, params) if args.layout else None  # a bad cell is refused here
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -152,7 +159,7 @@ def _cmd_trial(args: argparse.Namespace) -> int:
         result = run_trial(args.condition, subject=args.subject, seed=args.seed, system=system,
                            params=None if system is not None else params,
                            timeout=args.timeout, frame_callback=recorder, objects=objects,
-                           population=args.population)
+                           population=args.population, param_set=param_set)
         write_series(result.series, work, result.file_metadata())
         m = result.metrics
         plot_trial(result.series, work / PLOT_FILE,
@@ -180,7 +187,7 @@ def _cmd_trial(args: argparse.Namespace) -> int:
     except BaseException:
         shutil.rmtree(work, ignore_errors=True)
         raise
-    print(f"trial {m['condition']} subject {m['subject']} seed {m['seed']}: "
+    print(f"trial {m['condition']} subject {m['subject']} seed {m['seed']}, parameters {m['param_set']}: "
           f"{'SUCCESS' if m['success'] else 'FAILED (' + str(m['reason']) + ')'}")
     for key in ("completion_time", "collisions", "path_length", "min_distance", "peak_force", "mean_force",
                 "mean_speed_b", "passive_port", "passive_with_h", "passivity_surplus", "port_surplus",
@@ -216,8 +223,10 @@ def _cmd_study(args: argparse.Namespace) -> int:
         print("hsc study: error: --population and --trial-fn exclude each other", file=sys.stderr)
         return 2
     check_out_folder(args.out)
+    params, param_set = resolve_params(args.params)
+    print(f"hsc study: parameters {param_set}")
     try:
-        summary = run_study(args.out, args.subjects, seed=args.seed, params=args.params, practice=args.practice,
+        summary = run_study(args.out, args.subjects, seed=args.seed, params=params, practice=args.practice,
                             executor=args.executor, workers=args.workers, address=args.address,
                             trial_fn=args.trial_fn or _vision_trial_fn(args.vision, args.population)
                             or POPULATION_TRIAL_FN[args.population],
@@ -332,8 +341,7 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
         print(f"hsc teleop: WARNING: serving on {host}, not only this machine: whoever learns the URL with "
               "its token (sent unencrypted, plain HTTP) can drive the simulated arms and save parameter files",
               file=sys.stderr)
-    params_path = Path(args.params) if args.params else None
-    params = SystemParams.load(params_path) if params_path is not None else None
+    params, param_set = resolve_params(args.params)
     params_dir = Path(args.params_dir) if args.params_dir else Path.cwd() / "params"
     config = TeleopConfig(condition=args.condition, params=params, rates=SimRates(control_hz=args.control_hz),
                           watchdog_timeout=args.watchdog_timeout, stop_b_on_loss=args.stop_b_on_loss,
@@ -346,7 +354,8 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
         session.set_ghost(True)
     app.start()
     layout_name = session.system.layout.name if session.system.layout is not None else "none"
-    print(f"hsc teleop: condition {session.condition.name}, layout {layout_name}, open {app.url} in a browser "
+    print(f"hsc teleop: condition {session.condition.name}, layout {layout_name}, parameters {param_set}, "
+          f"open {app.url} in a browser "
           "(Ctrl-C stops)")
     try:
         end = None if args.duration is None else time.monotonic() + args.duration
@@ -365,9 +374,9 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
 
 def _sim_system(args: argparse.Namespace) -> tuple[object, object]:
     from hsc.sim.config import SimRates
-    from hsc.trial import STUDY_PARAMS
 
-    params = SystemParams.load(args.params) if args.params else STUDY_PARAMS
+    params, param_set = resolve_params(args.params)
+    print(f"hsc {args.command}: parameters {param_set}", flush=True)
     return paper_system(params, layout=args.layout), SimRates(control_hz=args.control_hz)
 
 
@@ -420,7 +429,7 @@ def _add_ros_commands(sub: argparse._SubParsersAction) -> None:
                      "participant, needs --robot sim)")
     run.add_argument("--condition", default="SHR", help="SHR, SH, SR, S, THR, TH, TR or T (default SHR)")
     run.add_argument("--layout", help="scene layout TOML (default: the paper scene)")
-    run.add_argument("--params", help="parameter TOML file (default: the study's parameters, as hsc trial)")
+    run.add_argument("--params", metavar="SET|FILE", help=_PARAMS_HELP)
     run.add_argument("--ros2-config", help="TOML of backend options: [arm_a], [arm_b], [device], [objects] "
                      "(topics, joint names, buttons; docs/ros2.md)")
     run.add_argument("--vision", choices=("truth", "tag", "blob", "tag+a"), default="truth",
@@ -449,7 +458,7 @@ def _add_ros_commands(sub: argparse._SubParsersAction) -> None:
                            ("sim-device", "a stand-in haptic device node held by the simulated participant")):
         p = sub.add_parser(name, help=helptext + " (docs/ros2.md)")
         p.add_argument("--layout", help="scene layout TOML (default: the paper scene)")
-        p.add_argument("--params", help="parameter TOML file (default: the study's parameters)")
+        p.add_argument("--params", metavar="SET|FILE", help=_PARAMS_HELP)
         p.add_argument("--control-hz", type=float, default=100.0, help="period rate [Hz] (default 100)")
         p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
         if name == "sim-robot":
@@ -486,7 +495,7 @@ def build_parser() -> argparse.ArgumentParser:
     cost.add_argument("--q-a", type=_floats, help="joint values of arm A [rad], comma separated")
     cost.add_argument("--q-b", type=_floats, help="joint values of arm B [rad], comma separated")
     cost.add_argument("--layout", help="scene layout TOML (default: the paper scene)")
-    cost.add_argument("--params", help="parameter TOML file")
+    cost.add_argument("--params", metavar="SET|FILE", help=_PARAMS_HELP)
     cost.add_argument("--json", action="store_true", help="print JSON instead of a table")
     cost.set_defaults(func=_cmd_cost)
     spheres = sub.add_parser("spheres", help="sphere model of a URDF: generate, report coverage per link, "
@@ -514,7 +523,7 @@ def build_parser() -> argparse.ArgumentParser:
     trial.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     trial.add_argument("--out", default="out/trial", help="output folder (default out/trial)")
     trial.add_argument("--timeout", type=float, default=120.0, help="simulated seconds before giving up")
-    trial.add_argument("--params", help="parameter TOML file")
+    trial.add_argument("--params", metavar="SET|FILE", help=_PARAMS_HELP)
     trial.add_argument("--layout", help="scene layout TOML (default: the paper scene; hsc layout init writes one)")
     trial.add_argument("--video", action="store_true", help="also write an MP4 (needs an OpenGL backend)")
     trial.add_argument("--mcap", action="store_true",
@@ -545,7 +554,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="seed given to each trial: the study seed (default; run_trial derives the trial's "
                        "noise from seed, subject, condition) or a per-trial hash")
     study.add_argument("--timeout", type=float, default=120.0, help="simulated seconds per trial before giving up")
-    study.add_argument("--params", help="parameter TOML file")
+    study.add_argument("--params", metavar="SET|FILE", help=_PARAMS_HELP)
     study.add_argument("--layout", help="scene layout TOML (default: the paper scene)")
     study.add_argument("--no-progress", action="store_true", help="no progress bar")
     study.add_argument("--max-trials", type=int, default=100_000,
@@ -593,7 +602,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="serve on ADDR instead of 127.0.0.1 (prints a warning; the token is required)")
     teleop.add_argument("--no-token", action="store_true",
                         help="serve without the access token (loopback only; Origin and Host are still checked)")
-    teleop.add_argument("--params", help="parameter TOML file to start from (only read)")
+    teleop.add_argument("--params", metavar="SET|FILE", help=_PARAMS_HELP + " to start from (only read)")
     teleop.add_argument("--layout", help="scene layout TOML (default: the paper scene; hsc layout init writes one)")
     teleop.add_argument("--params-dir", metavar="DIR",
                         help="folder the page saves parameter files into, new files only (default ./params)")

@@ -41,7 +41,8 @@ from hsc.human import SimulatedOperator, SubjectProfile, sample_subject
 from hsc.layout import check_trial_layout
 from hsc.loop import ClosedLoop, LoopConfig, TickLog
 from hsc.master import DeviceProfile
-from hsc.params import CollisionParams, ControlParams, CostParams, SystemParams
+from hsc.param_sets import DEFAULT_SET, load_parameter_set, parameter_set_label
+from hsc.params import SystemParams
 from hsc.passivity import PassivityMonitor, master_port_energy
 from hsc.population import POPULATIONS, crosstalk_axes, population_skill, study_position, view_angle
 from hsc.sim.cell import SimulatedCell
@@ -58,23 +59,10 @@ FIRST_MOTION_THRESHOLD = 0.05
 LIFT_SUCCESS_HEIGHT = 0.05  # [m] cube bottom above the belt top, in both fingers (PlantState.cube_grasped_and_lifted)
 PASSIVITY_TOLERANCE = 0.05  # [J] energy surplus accepted by the monitor (discretisation, servo lag)
 
-# The study's gains: k_A = k_A1 = k_A2 = k_M = 1.0 instead of ControlParams' 2.0 (still matched, as
-# passivity needs, sec. III). With the 100 Hz loop, the compliant hand and the velocity-velocity
-# coupling, the haptic loop gain grows with k_A k_M (times the Hessian of H, and 1/d^2 in the near
-# phase); at 2.0 the saturated cues drove limit cycles near B, the belt and the cube and several
-# conditions could not be completed (docs/human-model.md, "Gains"). The cost H is unchanged.
-#
-# Collision barrier: rho = 0.002 J m, alpha = 60 1/m instead of 0.02 and 20: with 49 x 34 sphere pairs
-# the default h_C sums to several J within ~10 cm of B, so its cue (~250 N at the grasp) was clamped
-# to the device's 10 N over the whole grasp region; the study's barrier acts within the last 2-3 cm
-# (docs/parameters.md, "The study's collision barrier").
-#
-# orbit_distance = 0.1 m: closer than 10 cm to the cube the orbit directions n3, n4 of eq 12 are scaled by
-# d / 0.1 m (a basis of the same null space, and cue and law keep using the same N, so eqs 16 and 22
-# hold). As printed, they rotate the gripper by 1/d rad per metre of handle motion and the cue along
-# them grows as 1/d, which at the grasp (d -> 0) made the SH and SHR trials oscillate.
-STUDY_PARAMS = SystemParams(cost=CostParams(collision=CollisionParams(rho=0.002, alpha=60.0)),
-                            control=ControlParams(k_A=1.0, k_A1=1.0, k_A2=1.0, k_M=1.0, orbit_distance=0.1))
+# The study's parameters: the shipped set "study" (hsc/data/params/study.toml, whose comments give the
+# reasons: a steeper, weaker collision barrier, gains 1.0, orbit_distance 0.1 m; docs/parameters.md,
+# "Parameter sets"), the default of every subcommand.
+STUDY_PARAMS = load_parameter_set(DEFAULT_SET)
 
 # the trial's own columns beside the loop's (hsc.loop.TickLog): f_m is the wrench the device rendered
 # (mean over the period, zero while clutched, faded in after a release, through the tank), f_h the hand's;
@@ -91,7 +79,7 @@ METRIC_KEYS = ("success", "reason", "completion_time", "completion_time_arm", "f
                "mean_force", "mean_speed_b", "passive_port", "passive_with_h", "passivity_violation_time",
                "passivity_surplus", "port_surplus", "tank_energy",
                "tank_dissipated", "tank_drawn", "tank_withheld", "tank_spilled", "tank_scaled_samples", "condition",
-               "subject", "seed", "version", "param_hash", "duration", "wall_time")
+               "subject", "seed", "version", "param_set", "param_hash", "duration", "wall_time")
 
 
 @dataclass(frozen=True)
@@ -109,6 +97,7 @@ class TrialResult:
     [J] (largest surplus of eq 20 with the storage of eq 18, H included), port_surplus [J] (eq 20 at
     the master port: device energy plus the cue's tank, hsc.tank), the tank's totals tank_energy, tank_dissipated,
     tank_drawn, tank_withheld, tank_spilled [J] and tank_scaled_samples, condition, subject, seed, version (hsc),
+    param_set (the parameters' name: a shipped set, a file's path, or "custom"; hsc.param_sets),
     param_hash (16 hex), duration [s] simulated, wall_time [s].
 
     ``series``: arrays with one row per control tick (see the module docstring), keys t, q_a,
@@ -193,7 +182,7 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
               params: SystemParams | None = None, rates: SimRates | None = None, timeout: float = 120.0,
               frame_callback: Callable[[Plant, float], None] | None = None,
               objects: Callable[[SimulatedCell], ObjectSource] | None = None, population: str = "expert",
-              position: int | None = None) -> TrialResult:
+              position: int | None = None, param_set: str | None = None) -> TrialResult:
     """Run one trial of ``condition`` for virtual subject ``subject`` of population ``seed``.
 
     Args:
@@ -211,6 +200,8 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
         population: "expert" (default, the original participant), "novice" or "paper" (4 experts
             of every 15 subjects), hsc.population; position: the trial's place 1..8 in the study
             (default: the condition's place in the subject's order), which sets a novice's learning.
+        param_set: the parameters' label for metrics.json (e.g. the ``--params`` file's path);
+            default the name of the shipped set they equal, else "custom" (hsc.param_sets).
     """
     wall_start = time.perf_counter()
     cond = Condition.parse(condition) if isinstance(condition, str) else condition
@@ -348,6 +339,7 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
         "subject": int(subject),
         "seed": int(seed),
         "version": hsc.__version__,
+        "param_set": param_set if param_set is not None else parameter_set_label(params),
         "param_hash": param_hash(params, system, rates),
         "duration": float(state.t),
         "wall_time": time.perf_counter() - wall_start,

@@ -2,7 +2,7 @@
 
 ``hsc run --robot {sim,ros2} --device {sim,ros2,forcedimension,spacemouse} --condition SHR``
 builds the system (``--layout``, ``--params``; default parameters: the study's,
-``hsc.trial.STUDY_PARAMS``, as ``hsc trial`` uses), a :class:`hsc.SharedController`, two Robot
+the set "study", as every subcommand; hsc.param_sets), a :class:`hsc.SharedController`, two Robot
 backends, a device backend and an object source, warms the compiled kernels up *before*
 connecting, opens the backends and hands them to :class:`hsc.loop.ClosedLoop` on the monotonic
 clock. With a ROS 2 backend it is one ROS 2 node named ``hsc`` that also publishes its state
@@ -91,10 +91,9 @@ def _run(args: Any) -> int:
     from hsc.conditions import Condition
     from hsc.control.controller import SharedController
     from hsc.loop import ClosedLoop, LoopConfig
-    from hsc.params import SystemParams
+    from hsc.param_sets import resolve_params
     from hsc.sim.config import SimRates
     from hsc.system import paper_system
-    from hsc.trial import STUDY_PARAMS
 
     cond = Condition.parse(args.condition)
     if args.device == "sim" and args.robot != "sim":
@@ -107,7 +106,7 @@ def _run(args: Any) -> int:
     if args.duration is not None and not args.duration > 0:
         raise InvalidParameter(f"--duration must be > 0 [s], got {args.duration!r}")
     ros_options = load_ros2_config(args.ros2_config)
-    params = SystemParams.load(args.params) if args.params else STUDY_PARAMS
+    params, param_set = resolve_params(args.params)
     system = paper_system(params, layout=args.layout)
     rates = SimRates(control_hz=args.control_hz)
     use_ros = args.robot == "ros2" or args.device == "ros2"
@@ -213,7 +212,8 @@ def _run(args: Any) -> int:
         previous = {sig: signal.signal(sig, lambda signum, frame: stop.set())
                     for sig in (signal.SIGINT, signal.SIGTERM)}
         stack.callback(lambda: [signal.signal(s, h) for s, h in previous.items()])
-        print(f"hsc run: condition {cond.name}, robot {args.robot}, device {args.device}, {config.control_hz:g} Hz "
+        print(f"hsc run: condition {cond.name}, parameters {param_set}, robot {args.robot}, device {args.device}, "
+              f"{config.control_hz:g} Hz "
               f"(device timeout {config.device_timeout * 1e3:.0f} ms, robot timeout {config.robot_timeout * 1e3:.0f} "
               "ms); Ctrl-C stops both arms", flush=True)
         report = loop.run_realtime(args.duration, stop, after_tick=after_tick)

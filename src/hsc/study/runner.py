@@ -323,12 +323,10 @@ def study_config(subjects: int, *, seed: int = 0, params: SystemParams | str | P
     from hsc import __version__
     from hsc.layout import PAPER_LAYOUT
 
-    if isinstance(params, str | Path):
-        params = SystemParams.load(params)
-    if params is None:  # the simulated study's gains, as `hsc trial` uses them
-        from hsc.trial import STUDY_PARAMS
+    if params is None or isinstance(params, str | Path):  # a set's name or a file; None: the set "study"
+        from hsc.param_sets import resolve_params
 
-        params = STUDY_PARAMS
+        params = resolve_params(params)[0]
     if not isinstance(params, SystemParams):
         raise InvalidParameter(f"params must be a SystemParams or a TOML path, got {type(params).__name__}")
     if isinstance(timeout, bool) or not isinstance(timeout, int | float) or not (math.isfinite(timeout)
