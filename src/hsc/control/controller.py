@@ -210,7 +210,7 @@ class SharedController:
         else:
             raw = force = np.zeros(6)
         qdot_a, qdot_b = a.qdot, b.qdot
-        safe = guard_outputs(cost.value, cost.grad_a, cost.grad_b, qdot_a, qdot_b, force)
+        safe = guard_outputs(qdot_a, qdot_b, force)  # H and the gradients were checked above
         if safe is not None:  # a non-finite intermediate or output: stop demand, no cue (hsc.control.guard)
             qdot_a, qdot_b, force = safe
             raw = force

@@ -63,10 +63,10 @@ def all_finite(*values: float | np.ndarray) -> bool:
     return True
 
 
-def guard_outputs(H: float, grad_a: np.ndarray, grad_b: np.ndarray, qdot_a: np.ndarray, qdot_b: np.ndarray,
+def guard_outputs(qdot_a: np.ndarray, qdot_b: np.ndarray,
                   force: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """None when the tick's intermediates and outputs are all finite; else the safe
-    (qdot_a, qdot_b, master force) = zeros of the same shapes."""
-    if all_finite(H, grad_a, grad_b, qdot_a, qdot_b, force):
+    """None when the laws' outputs are all finite; else the safe (qdot_a, qdot_b, master force) =
+    zeros of the same shapes. (H and its gradients are checked once before the laws run.)"""
+    if all_finite(qdot_a, qdot_b, force):
         return None
     return np.zeros(qdot_a.shape), np.zeros(qdot_b.shape), np.zeros(6)

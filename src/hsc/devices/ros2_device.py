@@ -119,11 +119,7 @@ class Ros2Device:
             if "wrench" in self._pubs and self._node.ok:
                 self._publish_wrench(_ZERO6)
         finally:
-            if self._node.ok:
-                for sub in self._subs:
-                    self._node.node.destroy_subscription(sub)
-                for pub in self._pubs.values():
-                    self._node.node.destroy_publisher(pub)
+            self._node.release(*self._subs, *self._pubs.values())
             self._subs, self._pubs = [], {}
             if self._own_node:
                 self._node.shutdown()

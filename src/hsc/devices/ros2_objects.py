@@ -79,9 +79,7 @@ class Ros2Objects:
     def close(self) -> None:
         if self._node is None:
             return
-        if self._node.ok:
-            for sub in self._subs:
-                self._node.node.destroy_subscription(sub)
+        self._node.release(*self._subs)
         self._subs = []
         if self._own_node:
             self._node.shutdown()

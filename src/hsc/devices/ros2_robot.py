@@ -137,11 +137,7 @@ class Ros2Robot:
                 # crashed Fast DDS in about one exit in ten here
                 time.sleep(FINAL_COMMAND_GRACE)
         finally:
-            node = self._node.node if self._node.ok else None
-            for entity, destroy in ((self._sub, "destroy_subscription"), (self._pub, "destroy_publisher"),
-                                    (self._grip_pub, "destroy_publisher")):
-                if entity is not None and node is not None:
-                    getattr(node, destroy)(entity)
+            self._node.release(self._sub, self._pub, self._grip_pub)
             self._sub = self._pub = self._grip_pub = None
             if self._own_node:
                 self._node.shutdown()

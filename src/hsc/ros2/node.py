@@ -140,6 +140,14 @@ class RosNode:
     def ok(self) -> bool:
         return not self._closed and bool(self.context.ok())
 
+    def release(self, *entities: Any) -> None:
+        """Destroy the node's subscriptions and publishers given (None skipped); nothing once shut down."""
+        if not self.ok:
+            return
+        for entity in entities:
+            if entity is not None and not self.node.destroy_subscription(entity):
+                self.node.destroy_publisher(entity)
+
     def shutdown(self) -> None:
         """Stop the executor, destroy the node and shut the context down (idempotent)."""
         if self._closed:
