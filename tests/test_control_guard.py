@@ -129,3 +129,29 @@ def test_guard_brakes_through_the_rate_limits_and_recovers(study_system) -> None
     assert hsc.ControlStatus.OUTPUT_GUARDED in poisoned.status and np.all(poisoned.qdot_a == 0.0)
     after = controller.step(obs, u_m)
     assert np.all(np.isfinite(after.qdot_a)) and hsc.ControlStatus.OUTPUT_GUARDED not in after.status
+
+
+@pytest.mark.parametrize("limits", [True, False])
+def test_non_finite_law_output_with_finite_h_gives_the_safe_command(study_system, monkeypatch, limits) -> None:
+    """H and its gradients finite, a law's joint velocities not (the output guard, not the early exit):
+    zero command and cue, OUTPUT_GUARDED, with and without the rate limiters behind it."""
+    import hsc.control.controller as controller_module
+
+    real = controller_module.autonomous_arm_command
+
+    def nan_law(*args, **kwargs):
+        command = real(*args, **kwargs)
+        return dataclasses.replace(command, qdot=np.full_like(command.qdot, np.nan))
+
+    monkeypatch.setattr(controller_module, "autonomous_arm_command", nan_law)
+    system = study_system
+    if not limits:
+        params = dataclasses.replace(STUDY_PARAMS, control=dataclasses.replace(STUDY_PARAMS.control,
+                                                                               limit_joint_rates=False))
+        system = hsc.paper_system(params)
+    command = hsc.SharedController(system, hsc.Condition.parse("SHR")).step(
+        _observation(system), np.array([0.05, 0, 0, 0, 0, 0]))
+    assert np.isfinite(command.cost.value)
+    assert hsc.ControlStatus.OUTPUT_GUARDED in command.status
+    assert np.array_equal(command.qdot_b, np.zeros(6)) and np.array_equal(command.qdot_a, np.zeros(6))
+    assert np.array_equal(command.master_force, np.zeros(6))
