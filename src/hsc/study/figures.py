@@ -42,8 +42,12 @@ def bootstrap_ci(values: np.ndarray, confidence: float = 0.95, resamples: int = 
     return float(np.percentile(means, tail)), float(np.percentile(means, 100.0 - tail))
 
 
+MARKS_PER_LINE = 38  # [characters] longer lists of marks go one effect per line (panels sit side by side)
+
+
 def _significance(stats: dict[str, Any], metric: str) -> str:
-    """The effects with p < alpha, e.g. "control ***, arm B *", or "" (none or no ANOVA)."""
+    """The effects with p < alpha, e.g. "control ***, arm B *", or "" (none or no ANOVA); one effect
+    per line when they do not fit over a panel."""
     marks = []
     for row in stats.get("anova", {}).get(metric, {}).get("effects", []):
         p = row.get("p")
@@ -51,7 +55,8 @@ def _significance(stats: dict[str, Any], metric: str) -> str:
             continue
         stars = "***" if p < 0.001 else "**" if p < 0.01 else "*"
         marks.append(f"{row.get('label', row.get('effect'))} {stars}")
-    return ", ".join(marks)
+    joined = ", ".join(marks)
+    return joined if len(joined) <= MARKS_PER_LINE else "\n".join(marks)
 
 
 def _subject_values(frame: Any, metric: str, condition: str) -> np.ndarray:
