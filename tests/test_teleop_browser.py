@@ -241,7 +241,9 @@ def test_a_second_tab_is_read_only_and_closing_the_holding_tab_stops_the_arms(
     z0 = session.snapshot().T_world_tcp[2, 3]
     _hold_by_numbers(second, fresh, cid2, (0.0, 0.0, 0.04))
     _wait(lambda: session.snapshot().T_world_tcp[2, 3] - z0 > 0.02, 5.0, "the gripper to rise")
-    assert session.snapshot().live and session.snapshot().u_m[2] > 0
+    # the same condition, read from one snapshot and given a moment: a loaded browser's heartbeat can
+    # arrive a little late, and the two separate snapshots of the former check could straddle that gap
+    _wait(lambda: (snap := session.snapshot()).live and snap.u_m[2] > 0, 2.0, "the second tab's live drive")
     second.close()
     _wait(lambda: session.holder is None, 3.0, "the disconnect")
     snap = _ticks_later(fresh, 2)
