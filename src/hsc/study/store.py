@@ -321,7 +321,9 @@ class StudyStore:
             for suffix in ("", "-wal", "-shm"):
                 Path(f"{db}{suffix}").unlink(missing_ok=True)
         if folder.is_dir() and not db.exists() and any(
-                p.name not in (TRIALS_DIR, LOCK_FILE) and not p.name.startswith(f".{DB_FILE}.")
+                # another creator's files are no foreign content: its temporary database, and the
+                # database and side files it may link and open between our two checks
+                p.name not in (TRIALS_DIR, LOCK_FILE) and not p.name.startswith((f".{DB_FILE}.", DB_FILE))
                 for p in folder.iterdir()):
             raise StudyFolderError(f"{folder} exists, is not empty and is not a study folder; choose another --out")
         try:
