@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import signal
 import threading
 import time
@@ -123,8 +124,10 @@ def test_shr_trial_through_ros2_then_robot_lost(graph):
     exited = time.monotonic() - killed
     assert code == 1, run.output()
     errors = [line for line in run.stderr if line.startswith("hsc run: error:")]
-    assert len(errors) == 1 and "arm A (arm_a): joint states are" in errors[0] and "both arms stopped" in errors[0], \
-        run.output()
+    # one robot node serves both arms, so either arm's joint states may be the first to pass the
+    # timeout (whichever last message was older)
+    assert len(errors) == 1 and re.search(r"arm [AB] \(arm_[ab]\): joint states are", errors[0]) \
+        and "both arms stopped" in errors[0], run.output()
     assert not any("Traceback" in line for line in run.stderr), run.output()
     assert exited < ROBOT_TIMEOUT + 10.0, f"hsc run took {exited:.2f} s to exit after the robot was lost"
     time.sleep(0.2)
