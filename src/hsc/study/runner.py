@@ -11,64 +11,38 @@ be killed at any moment and re-running the same command resumes it.
 from __future__ import annotations
 
 import hashlib
-import importlib
 import json
 import math
-import multiprocessing
 import os
-import signal
 import sys
-import threading
 import time
-import traceback
-from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from hsc.conditions import ALL_CONDITIONS
-from hsc.errors import HscError, InvalidParameter
-from hsc.extras import MissingExtra, install_hint
+from hsc.errors import InvalidParameter
 from hsc.params import SystemParams
-from hsc.study.design import StudyDesign, TrialSpec
-from hsc.study.store import StudyConfig, StudyStore, now_utc
+from hsc.study.design import StudyDesign
+from hsc.study.pool import (
+    EXECUTORS,
+    StudyInterrupted,
+    TrialFn,
+    TrialJob,
+    TrialOutcome,
+    TrialPool,
+    check_importable,
+    execute_trial,
+    function_path,
+    resolve_trial_fn,
+    series_to_parquet,
+)
+from hsc.study.store import StudyConfig, StudyStore
 
 DEFAULT_TRIAL_FN = "hsc.trial:run_trial"
-EXECUTORS = ("local", "ray", "serial")
-TrialFn = Callable[..., Any]
-
-
-class StudyInterrupted(HscError):
-    """The run stopped before every trial was done (resumable by running it again)."""
-
-
-@dataclass(frozen=True)
-class TrialJob:
-    """Everything a worker needs for one trial (picklable, no open handles)."""
-
-    trial_id: int
-    spec: TrialSpec
-    trial_fn: str | TrialFn
-    params: dict[str, Any]
-    rates: dict[str, Any] | None
-    layout: str | None
-    timeout: float
-
-
-@dataclass(frozen=True)
-class TrialOutcome:
-    trial_id: int
-    spec: TrialSpec
-    metrics: dict[str, Any] | None
-    series: bytes | None
-    started: str
-    finished: str
-    wall_time: float
-    error: str | None = None
+# what this module offers from the pool, for callers of the runner
+__all__ = ["DEFAULT_TRIAL_FN", "EXECUTORS", "StudyInterrupted", "StudySummary", "TrialJob", "TrialOutcome",
+           "execute_trial", "function_path", "resolve_trial_fn", "run_study", "series_to_parquet", "study_config"]
 
 
 @dataclass
@@ -90,114 +64,6 @@ class StudySummary:
     @property
     def complete(self) -> bool:
         return self.done == self.total
-
-
-# --------------------------------------------------------------------------- worker side
-
-_WORKER_CACHE: dict[Any, Any] = {}
-
-
-def resolve_trial_fn(trial_fn: str | TrialFn) -> TrialFn:
-    """A callable from ``"package.module:function"`` (or the callable itself)."""
-    if callable(trial_fn):
-        return trial_fn
-    module_name, sep, attr = str(trial_fn).partition(":")
-    if not sep or not module_name or not attr:
-        raise InvalidParameter(f"trial function must be given as 'module:function', got {trial_fn!r}")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise InvalidParameter(f"cannot import the trial function module {module_name!r}: {exc}") from exc
-    obj: Any = module
-    for part in attr.split("."):
-        obj = getattr(obj, part, None)
-    if not callable(obj):
-        raise InvalidParameter(f"{trial_fn!r} is not a function")
-    return obj
-
-
-def function_path(trial_fn: str | TrialFn) -> str:
-    """The ``module:qualname`` of a trial function (how the study folder records it)."""
-    if isinstance(trial_fn, str):
-        return trial_fn
-    module, qualname = getattr(trial_fn, "__module__", None), getattr(trial_fn, "__qualname__", None)
-    if not module or not qualname:
-        raise InvalidParameter(f"cannot name the trial function {trial_fn!r}")
-    return f"{module}:{qualname}"
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return value
-
-
-def series_to_parquet(series: dict[str, np.ndarray], metadata: dict[str, Any] | None = None) -> bytes:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    from hsc.trial_io import series_table
-
-    sink = pa.BufferOutputStream()
-    pq.write_table(series_table(series, metadata), sink, compression="zstd")
-    return bytes(sink.getvalue().to_pybytes())
-
-
-def _worker_system(layout: str, params_dict: dict[str, Any]) -> Any:
-    key = ("system", layout, json.dumps(params_dict, sort_keys=True))
-    if key not in _WORKER_CACHE:
-        from hsc.system import paper_system
-
-        _WORKER_CACHE[key] = paper_system(params=SystemParams.from_dict(params_dict), layout=layout)
-    return _WORKER_CACHE[key]
-
-
-def execute_trial(job: TrialJob) -> TrialOutcome:
-    """Run one trial (in a worker): never raises; a failure comes back as ``error``."""
-    started, t0 = now_utc(), time.perf_counter()
-    try:
-        fn = resolve_trial_fn(job.trial_fn)
-        params = SystemParams.from_dict(job.params)
-        rates = None
-        if job.rates is not None:
-            from hsc.sim.config import SimRates
-
-            rates = SimRates(**job.rates)
-        system = _worker_system(job.layout, job.params) if job.layout else None
-        spec = job.spec
-        result = fn(spec.condition, subject=spec.subject, seed=spec.seed, system=system, params=params,
-                    rates=rates, timeout=job.timeout)
-        metrics = {str(k): _plain(v) for k, v in dict(result.metrics).items()}
-        series = dict(getattr(result, "series", None) or {})
-        meta = getattr(result, "file_metadata", None)
-        data = series_to_parquet(series, meta() if callable(meta) else None) if series else None
-        return TrialOutcome(job.trial_id, job.spec, metrics, data, started, now_utc(), time.perf_counter() - t0)
-    except Exception:
-        return TrialOutcome(job.trial_id, job.spec, None, None, started, now_utc(), time.perf_counter() - t0,
-                            error=traceback.format_exc())
-
-
-def _watch_parent(parent_pid: int, interval: float = 0.5) -> None:
-    original = os.getppid()
-    while True:
-        time.sleep(interval)
-        if os.getppid() != original:
-            os._exit(3)
-        try:
-            os.kill(parent_pid, 0)
-        except ProcessLookupError:
-            os._exit(3)
-        except PermissionError:
-            pass
-
-
-def _worker_init(parent_pid: int) -> None:
-    """Pool worker start-up: leave Ctrl-C to the study process (which stops the pool), and exit
-    soon after the study process dies (e.g. SIGKILL)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True, name="hsc-parent-watch").start()
 
 
 # --------------------------------------------------------------------------- progress
@@ -227,70 +93,6 @@ class _Progress:
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
-
-
-# --------------------------------------------------------------------------- executors
-
-
-def _run_serial(jobs: list[TrialJob], workers: int) -> Iterator[TrialOutcome]:
-    del workers
-    for job in jobs:
-        yield execute_trial(job)
-
-
-def _run_local(jobs: list[TrialJob], workers: int) -> Iterator[TrialOutcome]:
-    methods = multiprocessing.get_all_start_methods()
-    context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init,
-                               initargs=(os.getpid(),))
-    try:
-        # Keep about two trials per worker queued: results stream back and an interrupt leaves little behind.
-        queue = list(reversed(jobs))
-        running: set[Future[TrialOutcome]] = set()
-        while queue or running:
-            while queue and len(running) < 2 * workers:
-                running.add(pool.submit(execute_trial, queue.pop()))
-            finished, running = wait(running, return_when=FIRST_COMPLETED)
-            for future in finished:
-                yield future.result()
-    except BrokenProcessPool as exc:
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise StudyInterrupted(f"a worker process died ({exc}); the finished trials are stored, run the same "
-                               "command again to resume") from exc
-    except BaseException:  # interrupted, or the consumer stopped: do not wait for running trials
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
-
-
-def _run_ray(jobs: list[TrialJob], workers: int | None, address: str | None) -> Iterator[TrialOutcome]:
-    try:
-        import ray
-    except ImportError as exc:
-        raise MissingExtra(f"executor 'ray' needs Ray: {install_hint('ray')}") from exc
-    started_here = False
-    if not ray.is_initialized():
-        if address:
-            ray.init(address=address)
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False)
-        started_here = True
-    try:
-        remote = ray.remote(num_cpus=1, max_retries=2)(execute_trial)
-        refs = {remote.remote(job): job for job in jobs}
-        while refs:
-            ready, _ = ray.wait(list(refs), num_returns=1)
-            for ref in ready:
-                job = refs.pop(ref)
-                try:
-                    yield ray.get(ref)
-                except Exception as exc:  # the task's worker died: report, the trial stays redoable
-                    now = now_utc()
-                    yield TrialOutcome(job.trial_id, job.spec, None, None, now, now, 0.0,
-                                       error=f"Ray task failed: {exc}")
-    finally:
-        if started_here:
-            ray.shutdown()
 
 
 # --------------------------------------------------------------------------- the study
@@ -378,18 +180,9 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
     ``workers`` default ``os.cpu_count()``), ``"ray"`` (``address`` of a cluster, or a local
     one) or ``"serial"`` (this process).
     """
-    if executor not in EXECUTORS:
-        raise InvalidParameter(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise InvalidParameter(f"workers must be an integer >= 1, got {workers!r}")
+    TrialPool(executor, workers)  # validates both
     trial_fn = trial_fn or DEFAULT_TRIAL_FN
-    if executor != "serial" and not isinstance(trial_fn, str):
-        path = function_path(trial_fn)
-        if "<" in path or resolve_trial_fn(path) is not trial_fn:
-            raise InvalidParameter(f"the trial function {path} cannot be imported by worker processes; use a "
-                                   "module-level function or executor='serial'")
-    if isinstance(trial_fn, str):
-        resolve_trial_fn(trial_fn)  # fail early, in this process, on a wrong name
+    check_importable(trial_fn, executor)
     config = study_config(subjects, seed=seed, params=params, practice=practice, timeout=timeout, layout=layout,
                           rates=rates, trial_fn=trial_fn, seed_scheme=seed_scheme, max_trials=max_trials)
     _check_study_layout(layout, params)
@@ -409,16 +202,10 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
         bar = _Progress(counts["total"], counts["done"], progress and bool(jobs), f"study {Path(out_dir).name}")
         ran = failed = 0
         failures: list[str] = []
-        outcomes: Iterator[TrialOutcome] = iter(())
+        # Ray counts CPUs of its own cluster (workers=None: all); the local pool gets n_workers processes
+        pool = TrialPool(executor, workers if executor == "ray" else n_workers, address)
+        outcomes = pool.run(jobs)
         try:
-            if not jobs:
-                pass
-            elif executor == "local":
-                outcomes = _run_local(jobs, n_workers)
-            elif executor == "ray":
-                outcomes = _run_ray(jobs, workers, address)
-            else:
-                outcomes = _run_serial(jobs, n_workers)
             for outcome in outcomes:
                 ran += 1
                 if outcome.error is None and outcome.metrics is not None:
@@ -437,6 +224,7 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
             close = getattr(outcomes, "close", None)
             if close is not None:
                 close()
+            pool.close(wait=False)
             bar.close()
             store.finish_run(run_id, ran - failed, failed, time.perf_counter() - t_start)
         counts = store.counts()
