@@ -37,6 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from hsc.cue_smoothness import FADE_IN, HIGH_FREQUENCY, cue_smoothness, high_frequency_share
+
 CONDITIONS = ("SHR", "SH", "SR", "S", "THR", "TH", "TR", "T")
 HAPTIC = ("SHR", "SH", "THR", "TH")
 T_CONTROL = 0.01  # [s] the study's control period (SimRates() default)
@@ -44,10 +46,8 @@ T_CONTROL = 0.01  # [s] the study's control period (SimRates() default)
 # the limits were introduced with (docs/control.md, "Joint acceleration and jerk limits").
 FALLBACK_ACCELERATION = (7.5, 7.5, 7.5, 15.0, 15.0, 15.0)  # [rad/s^2]
 FALLBACK_JERK = (375.0, 375.0, 375.0, 750.0, 750.0, 750.0)  # [rad/s^3]
-HIGH_FREQUENCY = 5.0  # [Hz]
 FOLLOWING_FREE = 0.005  # [rad] servo following error below which the arm moves freely (former measure)
 CONTACT_WINDOW = 0.05  # [s] ticks this close to an impact of the arm count as contact, not free motion
-FADE_IN = 0.2  # [s] the trial fades the cue in after a clutch release (docs/human-model.md)
 TRACE_WINDOW = (8.5, 10.5)  # [s] SHR subject 0 seed 0: the former limit cycle at 9.0-9.7 s
 HIST_EDGES = np.concatenate([[0.0], np.geomspace(0.1, 1000.0, 41)])  # [rad/s^2]
 
@@ -130,21 +130,6 @@ def _near_contact(sets: list[frozenset], cube_geom_pairs: frozenset | None, n: i
         if changed or pushing:
             mark[max(0, k - k_win):k + k_win + 1] = True
     return mark
-
-
-def _high_frequency_share(f: np.ndarray, dt: float) -> tuple[float, np.ndarray, np.ndarray]:
-    """Share of the AC power above HIGH_FREQUENCY of the translational cue f (N, 3), its frequencies
-    and power spectrum (summed over the three axes)."""
-    n = f.shape[0]
-    if n < 16:
-        return 0.0, np.zeros(0), np.zeros(0)
-    x = f - f.mean(axis=0)
-    window = np.hanning(n)[:, None]
-    spectrum = (np.abs(np.fft.rfft(x * window, axis=0)) ** 2).sum(axis=1)
-    freq = np.fft.rfftfreq(n, dt)
-    total = float(spectrum[1:].sum())
-    share = float(spectrum[freq > HIGH_FREQUENCY].sum() / total) if total > 1e-18 else 0.0
-    return share, freq, spectrum
 
 
 def _params(overrides: dict[str, Any]) -> Any:
@@ -243,52 +228,20 @@ def _trial(job: tuple[str, int, int, float, dict[str, Any]]) -> dict[str, Any]:
             out[f"cmd_finite_{arm}"] = bool(np.isfinite(cmd).all())
     f = np.asarray(series["f_m"], dtype=float)[:, :3]
     fnorm = np.linalg.norm(f, axis=1)
-    share, freq, spectrum = _high_frequency_share(f, dt)
+    share, freq, spectrum = high_frequency_share(f, dt)
     rng = float(fnorm.max() - fnorm.min()) if fnorm.size else 0.0
     tv = float(np.abs(np.diff(fnorm)).sum()) if fnorm.size > 1 else 0.0
     out["hf_share"] = share
     out["tv_over_range"] = tv / rng if rng > 1e-9 else 0.0
-    # the same without the clutch's own steps: pairs of ticks both unclutched and past the fade-in
+    # the same without the clutch's own steps (hsc.cue_smoothness): the ticks unclutched and past the
+    # fade-in; the spectrum with the clutched ticks and the fade-ins bridged by straight lines; per
+    # stroke, each unclutched stretch's TV over its own range, summed over the strokes (the whole-trial
+    # range counts a long trial's many strokes against one range)
     clutch = np.asarray(series["clutch"], dtype=bool) if "clutch" in series else np.zeros(len(t), dtype=bool)
-    since_release = np.full(len(t), np.inf)
-    last = -np.inf
-    for k in range(len(t)):
-        if clutch[k]:
-            last = t[k]
-        since_release[k] = t[k] - last
-    free = ~clutch & (since_release > FADE_IN)
-    pairs = free[1:] & free[:-1]
-    # the cue's spectrum with the operator's clutch excluded: the clutched ticks and the fade-in after each
-    # release bridged by a straight line from the cue before the clutch to the cue after the fade-in (the
-    # same ticks the clutch-free total variation leaves out), then the same periodogram as above
-    held = np.where(free)[0]
-    if held.size >= 2:
-        ticks = np.arange(len(t))
-        bridged = np.column_stack([np.interp(ticks, held, f[held, i]) for i in range(3)])
-        out["hf_share_unclutched"] = _high_frequency_share(bridged, dt)[0]
-    else:
-        out["hf_share_unclutched"] = 0.0
-    tv_free = float(np.abs(np.diff(fnorm))[pairs].sum()) if fnorm.size > 1 else 0.0
-    out["tv_over_range_unclutched"] = tv_free / rng if rng > 1e-9 else 0.0
-    # per stroke: each unclutched stretch past the fade-in is one stroke of the operator; its total variation
-    # over its own range is 1 for a monotone cue and grows with every reversal inside the stroke. Summed over
-    # the strokes: how much the cue wiggles while the operator holds the coupling, whatever the number of
-    # strokes (the whole-trial range above counts a long trial's many strokes against one range)
-    stroke_tv = stroke_range = 0.0
-    k = 0
-    while k < len(t):
-        if not free[k]:
-            k += 1
-            continue
-        end = k
-        while end < len(t) and free[end]:
-            end += 1
-        if end - k > 1:
-            seg = fnorm[k:end]
-            stroke_tv += float(np.abs(np.diff(seg)).sum())
-            stroke_range += float(seg.max() - seg.min())
-        k = end
-    out["tv_over_stroke_ranges"] = stroke_tv / stroke_range if stroke_range > 1e-9 else 0.0
+    smooth = cue_smoothness(t, f, clutch, FADE_IN)
+    out["hf_share_unclutched"] = smooth["hf_share"]
+    out["tv_over_range_unclutched"] = smooth["tv_over_range"]
+    out["tv_over_stroke_ranges"] = smooth["tv_per_stroke"]
     out["force_range"] = rng
     # spectrum on a common grid (0-50 Hz, 0.25 Hz bins), normalised to the AC power, for the figure
     grid = np.arange(0.0, 50.0 + 1e-9, 0.25)
