@@ -24,6 +24,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "mcap": ("rosbags",),  # MCAP logs with ROS 2 message types (hsc.mcap_log)
     "ros2": ("rclpy",),  # hsc run, hsc sim-robot, hsc sim-device
     "ray": ("ray",),  # a study on a Ray cluster
+    "tune": ("optuna",),  # hsc tune: the parameter search (with [study])
 }
 
 
