@@ -1,0 +1,35 @@
+"""A TEST DOUBLE of hsc.trial.run_trial for the tuner's tests: metrics are known functions of the
+parameters (a bowl with its minimum at collision rho = 1e-3 J m and k_B2 = 0.5), no simulation."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+RHO_BEST, K_B2_BEST = 1e-3, 0.5  # completion time's minimum
+RHO_SHORTEST = 1e-2  # path length's minimum (the two conflict: a Pareto front between 1e-3 and 1e-2)
+
+
+@dataclass(frozen=True)
+class StandinResult:
+    metrics: dict[str, Any]
+    series: dict[str, Any] = field(default_factory=dict)
+
+
+def bowl_trial(condition: Any, subject: int = 0, seed: int = 0, *, system: Any = None, params: Any = None,
+               rates: Any = None, timeout: float = 120.0) -> StandinResult:
+    del system, rates, seed
+    delay = float(os.environ.get("HSC_TUNE_STANDIN_DELAY", "0"))
+    if delay:
+        time.sleep(delay)
+    rho, k_b2 = params.cost.collision.rho, params.control.k_B2
+    completion = 10.0 + 4.0 * math.log10(rho / RHO_BEST) ** 2 + 20.0 * (k_b2 - K_B2_BEST) ** 2 + 0.01 * subject
+    path = 1.0 + math.log10(rho / RHO_SHORTEST) ** 2
+    success = completion < timeout
+    return StandinResult({"success": success, "completion_time": completion if success else None,
+                          "duration": min(completion, timeout), "collisions": 0, "path_length": path,
+                          "peak_force": 2.0 * params.control.k_M, "min_distance": 0.05, "condition": str(condition),
+                          "subject": subject})
