@@ -24,7 +24,7 @@ from hsc.params import SystemParams  # noqa: E402
 from hsc.trial import STUDY_PARAMS  # noqa: E402
 from hsc.tune import Knob, SearchSpace, TuneConfig, default_space, load_space, run_tune  # noqa: E402
 from hsc.tune.objectives import TrialRecord, evaluate, weighted_score  # noqa: E402
-from hsc.tune.search import POPULATION_TRIAL_FNS, TuneFolderError, parse_weights, subjects_from  # noqa: E402
+from hsc.tune.search import TuneFolderError, parse_weights, subjects_from  # noqa: E402
 from hsc.tune.space import MATCHED_GAINS  # noqa: E402
 from hsc.tune.validate import compare_frames  # noqa: E402
 
@@ -35,8 +35,7 @@ BOWL_SPACE = SearchSpace((Knob("cost.collision.rho", 1e-4, 2e-2, log=True), Knob
 
 @pytest.fixture
 def bowl(monkeypatch):
-    """The test double as the expert population's trial function (the search is otherwise unchanged)."""
-    monkeypatch.setitem(POPULATION_TRIAL_FNS, "expert", BOWL)
+    """The test double importable by the workers (its config names it: trial_fn_override=BOWL)."""
     monkeypatch.syspath_prepend(str(TESTS))
 
 
@@ -112,7 +111,8 @@ def test_objectives_count_failures_at_the_timeout_and_score_against_the_referenc
 
 
 def test_the_search_finds_the_known_minimum_and_writes_a_parameter_file(tmp_path, bowl):
-    config = TuneConfig(subjects=(0, 1), conditions=("SHR",), weights={"completion_time": 1.0}, sampler_seed=3)
+    config = TuneConfig(subjects=(0, 1), conditions=("SHR",), weights={"completion_time": 1.0}, sampler_seed=3,
+                        trial_fn_override=BOWL)
     summary = run_tune(tmp_path / "t", 30, config, space=BOWL_SPACE, executor="serial")
     assert summary.complete == 30 and summary.failed == 0
     assert summary.best_values["completion_time"] < 10.3  # the base set scores 12.17
@@ -129,13 +129,13 @@ def test_the_search_finds_the_known_minimum_and_writes_a_parameter_file(tmp_path
     again = run_tune(tmp_path / "t", 32, config, space=BOWL_SPACE, executor="serial")
     assert again.complete == 32 and again.ran == 2
     with pytest.raises(TuneFolderError, match="other settings"):
-        run_tune(tmp_path / "t", 33, TuneConfig(subjects=(0,), conditions=("SHR",)), space=BOWL_SPACE,
-                 executor="serial")
+        run_tune(tmp_path / "t", 33, TuneConfig(subjects=(0,), conditions=("SHR",), trial_fn_override=BOWL),
+                 space=BOWL_SPACE, executor="serial")
 
 
 def test_pareto_mode_writes_the_front(tmp_path, bowl):
     config = TuneConfig(subjects=(0,), conditions=("T",), mode="pareto",
-                        weights={"completion_time": 1.0, "path_length": 1.0}, sampler_seed=1)
+                        weights={"completion_time": 1.0, "path_length": 1.0}, sampler_seed=1, trial_fn_override=BOWL)
     space = SearchSpace((Knob("cost.collision.rho", 1e-4, 1e-1, log=True),))
     summary = run_tune(tmp_path / "p", 20, config, space=space, executor="serial")
     assert len(summary.pareto_files) >= 3
@@ -160,10 +160,10 @@ def test_a_killed_search_resumes_to_the_asked_number_of_points(tmp_path):
         sys.path.insert(0, {str(TESTS)!r})
         from hsc.tune import search
         from hsc.tune.space import Knob, SearchSpace
-        search.POPULATION_TRIAL_FNS["expert"] = {BOWL!r}
         if __name__ == "__main__":
             space = SearchSpace((Knob("cost.collision.rho", 1e-4, 2e-2, log=True), Knob("control.k_B2", 0.05, 1.0)))
-            config = search.TuneConfig(subjects=(0,), conditions=("SHR",), weights={{"completion_time": 1.0}})
+            config = search.TuneConfig(subjects=(0,), conditions=("SHR",), weights={{"completion_time": 1.0}},
+                                       trial_fn_override={BOWL!r})
             s = search.run_tune({str(out)!r}, 14, config, space=space, workers=2)
             print("complete", s.complete, "recovered", s.recovered, "ran", s.ran)
     """)
@@ -211,7 +211,7 @@ def test_the_reference_point_is_the_study_trial(tmp_path):
 @pytest.mark.skipif(not __import__("importlib").util.find_spec("ray"), reason="needs Ray")
 def test_the_search_runs_on_ray(tmp_path, bowl, monkeypatch):
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]))
-    config = TuneConfig(subjects=(0, 1), conditions=("SHR",), weights={"completion_time": 1.0})
+    config = TuneConfig(subjects=(0, 1), conditions=("SHR",), weights={"completion_time": 1.0}, trial_fn_override=BOWL)
     summary = run_tune(tmp_path / "ray", 4, config, space=BOWL_SPACE, executor="ray", workers=2)
     assert summary.complete == 4 and summary.failed == 0
 

@@ -102,7 +102,7 @@ def _file_hash(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _rates_dict(rates: Any) -> dict[str, Any] | None:
+def rates_dict(rates: Any) -> dict[str, Any] | None:
     if rates is None:
         return None
     if isinstance(rates, dict):
@@ -138,7 +138,7 @@ def study_config(subjects: int, *, seed: int = 0, params: SystemParams | str | P
     layout_path = Path(layout).resolve() if layout is not None else PAPER_LAYOUT
     if not layout_path.is_file():
         raise InvalidParameter(f"layout file not found: {layout_path}")
-    rates_dict = _rates_dict(rates)
+    rates_plain = rates_dict(rates)
     design = StudyDesign(subjects, seed, practice, seed_scheme)  # validates
     planned = design.subjects * (len(ALL_CONDITIONS) + (1 if practice else 0))
     if planned > max_trials:
@@ -148,7 +148,7 @@ def study_config(subjects: int, *, seed: int = 0, params: SystemParams | str | P
         subjects=subjects, seed=seed, seed_scheme=seed_scheme, practice=bool(practice), timeout=float(timeout),
         params_toml=toml,
         param_hash=hashlib.sha256(toml.encode()).hexdigest(), layout=str(layout) if layout is not None else "paper",
-        layout_hash=_file_hash(layout_path), rates_json=json.dumps(rates_dict, sort_keys=True),
+        layout_hash=_file_hash(layout_path), rates_json=json.dumps(rates_plain, sort_keys=True),
         trial_fn=function_path(trial_fn or DEFAULT_TRIAL_FN), package_version=__version__)
 
 
@@ -194,9 +194,9 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
         counts = store.counts()
         n_workers = max(1, min(workers or os.cpu_count() or 1, max(len(pending), 1)))
         params_dict = SystemParams.from_dict(_toml_dict(config.params_toml)).to_dict()  # what the folder records
-        rates_dict = json.loads(config.rates_json)
+        rates_stored = json.loads(config.rates_json)
         layout_path = None if layout is None else str(Path(layout).resolve())
-        jobs = [TrialJob(trial_id, spec, trial_fn, params_dict, rates_dict, layout_path, config.timeout)
+        jobs = [TrialJob(trial_id, spec, trial_fn, params_dict, rates_stored, layout_path, config.timeout)
                 for trial_id, spec in pending]
         run_id = store.start_run(executor, n_workers)
         bar = _Progress(counts["total"], counts["done"], progress and bool(jobs), f"study {Path(out_dir).name}")

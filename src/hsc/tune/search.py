@@ -29,15 +29,15 @@ from typing import Any
 from hsc.errors import HscError, InvalidParameter
 from hsc.extras import MissingExtra, install_hint
 from hsc.params import SystemParams
+from hsc.population import POPULATION_TRIAL_FN
 from hsc.study.design import CONDITION_NAMES, TrialSpec, condition_order
 from hsc.study.pool import TrialJob, TrialPool, check_importable
+from hsc.study.runner import DEFAULT_TRIAL_FN, rates_dict
 from hsc.tune.objectives import DEFAULT_WEIGHTS, OBJECTIVES, check_weights, evaluate, record_of, weighted_score
 from hsc.tune.space import SearchSpace, default_space
 
 log = logging.getLogger(__name__)
 
-POPULATION_TRIAL_FNS = {"expert": "hsc.trial:run_trial", "novice": "hsc.population:novice_trial",
-                        "paper": "hsc.population:paper_trial"}
 MODES = ("weighted", "pareto")
 STUDY_NAME = "hsc-tune"
 STORAGE_FILE = "tune.sqlite"
@@ -59,6 +59,7 @@ class TuneConfig:
     mode: str = "weighted"
     weights: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))
     sampler_seed: int = 0
+    trial_fn_override: str | None = None  # "module:function" instead of the population's (tests, own models)
 
     def __post_init__(self) -> None:
         if not self.subjects or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in self.subjects):
@@ -66,8 +67,8 @@ class TuneConfig:
         unknown = [c for c in self.conditions if c not in CONDITION_NAMES]
         if not self.conditions or unknown:
             raise InvalidParameter(f"unknown conditions {unknown}; valid: {', '.join(CONDITION_NAMES)}")
-        if self.population not in POPULATION_TRIAL_FNS:
-            raise InvalidParameter(f"unknown population {self.population!r}; valid: {', '.join(POPULATION_TRIAL_FNS)}")
+        if self.population not in POPULATION_TRIAL_FN:
+            raise InvalidParameter(f"unknown population {self.population!r}; valid: {', '.join(POPULATION_TRIAL_FN)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InvalidParameter(f"the seed must be an integer >= 0, got {self.seed!r}")
         if isinstance(self.timeout, bool) or not isinstance(self.timeout, int | float) or \
@@ -84,7 +85,7 @@ class TuneConfig:
 
     @property
     def trial_fn(self) -> str:
-        return POPULATION_TRIAL_FNS[self.population]
+        return self.trial_fn_override or POPULATION_TRIAL_FN[self.population] or DEFAULT_TRIAL_FN
 
     def to_json(self, space: SearchSpace, base: SystemParams) -> str:
         data = asdict(self)
@@ -193,9 +194,7 @@ def run_tune(out_dir: str | Path, n_trials: int, config: TuneConfig | None = Non
     folder = Path(out_dir)
     folder.mkdir(parents=True, exist_ok=True)
     layout_path = None if layout is None else str(Path(layout).resolve())
-    from hsc.study.runner import _rates_dict
-
-    rates_dict = _rates_dict(rates)
+    rates_json = rates_dict(rates)
     lock = _lock(folder)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
@@ -216,7 +215,7 @@ def run_tune(out_dir: str | Path, n_trials: int, config: TuneConfig | None = Non
                 asked = [study.ask() for _ in range(k)]
                 points = {t.number: (t, _suggest(t, space)) for t in asked}
                 jobs = [job for t, values in points.values()
-                        for job in _jobs(config, space.apply(base, values), t.number, layout_path, rates_dict)]
+                        for job in _jobs(config, space.apply(base, values), t.number, layout_path, rates_json)]
                 records: dict[int, list[Any]] = {number: [] for number in points}
                 errors: dict[int, str] = {}
                 for outcome in pool.run(jobs):
