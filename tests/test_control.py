@@ -383,8 +383,8 @@ def test_visual_task_jacobian_rejects_features_without_depth(system):
 
 @pytest.mark.parametrize("shape", [(6, 6), (2, 6), (6, 2), (6, 7), (7, 6)])
 def test_compiled_svd_matches_lapack_including_rank_loss(shape):
-    """_kernels.svd (one-sided Jacobi) behind the damped inverses and the manipulability."""
-    from hsc import _kernels
+    """_linalg_kernels.svd (one-sided Jacobi) behind the damped inverses and the manipulability."""
+    from hsc import _linalg_kernels
 
     rng = np.random.default_rng(13)
     m, n = shape
@@ -393,7 +393,7 @@ def test_compiled_svd_matches_lapack_including_rank_loss(shape):
         A = rng.normal(size=shape) * (np.logspace(-9, 0, n) if k % 5 == 0 else 1.0)
         if k % 3 == 1:  # exact rank loss: a dependent column, or a zero one
             A[:, 1] = 0.0 if k % 2 else A[:, 0] * 0.5
-        U, s, Vt = _kernels.svd(A)
+        U, s, Vt = _linalg_kernels.svd(A)
         s0 = np.linalg.svd(A, compute_uv=False)
         np.testing.assert_allclose(s, s0, atol=1e-14 * s0[0])
         assert np.all(np.diff(s) <= 0.0)
@@ -401,7 +401,7 @@ def test_compiled_svd_matches_lapack_including_rank_loss(shape):
         np.testing.assert_allclose(Vt @ Vt.T, np.eye(r), atol=1e-14)
         np.testing.assert_allclose((U * s) @ Vt, A, atol=1e-14 * np.abs(A).max())
     for A in (np.zeros(shape), np.eye(*shape)):
-        U, s, Vt = _kernels.svd(A)
+        U, s, Vt = _linalg_kernels.svd(A)
         np.testing.assert_allclose(U.T @ U, np.eye(r), atol=1e-15)
         np.testing.assert_allclose((U * s) @ Vt, A, atol=1e-15)
 

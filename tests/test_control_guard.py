@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import hsc
-from hsc import _kernels
+from hsc.control import _guidance_kernels
 from hsc.control.guard import INPUT_BOUND
 from hsc.control.kinematic_utils import scale_to_limits
 from hsc.trial import STUDY_PARAMS
@@ -35,7 +35,7 @@ def test_limits_helpers_never_pass_nan() -> None:
     qdot, scaled = scale_to_limits(np.array([np.inf, 1.0]), np.ones(2))
     assert scaled and np.array_equal(qdot, np.zeros(2))
     assert np.allclose(scale_to_limits(np.array([2.0, 1.0]), np.ones(2))[0], [1.0, 0.5])
-    out, changed = _kernels.clamp(np.array([np.nan, 5.0, -5.0, 0.5]), np.ones(4))
+    out, changed = _guidance_kernels.clamp(np.array([np.nan, 5.0, -5.0, 0.5]), np.ones(4))
     assert changed and np.array_equal(out, [0.0, 1.0, -1.0, 0.5])
 
 

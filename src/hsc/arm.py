@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from hsc import _kernels
+from hsc import _arm_kernels
 from hsc.errors import InvalidConfiguration, ModelError
 from hsc.extras import install_hint, missing_modules
 from hsc.sphere_fit import LinkCoverage, coverage
@@ -225,7 +225,7 @@ class Arm:
         poses = self._joint_poses
         for j in self._moving_joint_ids:
             poses[j] = oMi[j].homogeneous
-        J_tool, dJ_tool_dq, centres, sphere_J = _kernels.tool_and_spheres(
+        J_tool, dJ_tool_dq, centres, sphere_J = _arm_kernels.tool_and_spheres(
             J_spatial, np.ascontiguousarray(hessian).ravel(), T_world_tool[:3, 3], self._tool_cols,
             poses, self.sphere_joint, self.sphere_local, self._sphere_cols)
         return ArmKinematics(q, T_world_tool, J_tool, dJ_tool_dq, centres, sphere_J, self.sphere_radii)

@@ -23,7 +23,7 @@ from typing import cast
 
 import numpy as np
 
-from hsc import _kernels
+from hsc import _cost_kernels
 from hsc.arm import Arm, ArmKinematics
 from hsc.environment import Box, Environment, Plane
 from hsc.params import (
@@ -44,7 +44,7 @@ def barrier(x: np.ndarray, p: BarrierParams) -> tuple[np.ndarray, np.ndarray]:
     is C1 at floor and finite for any x, including x <= 0.
     """
     x = np.ascontiguousarray(x, dtype=float)
-    f, df = _kernels.barrier_array(x.ravel(), p.rho, p.alpha, p.beta, p.floor)
+    f, df = _cost_kernels.barrier_array(x.ravel(), p.rho, p.alpha, p.beta, p.floor)
     return f.reshape(x.shape), df.reshape(x.shape)
 
 
@@ -101,7 +101,7 @@ class JointLimitCost(CostTerm):
 
     def evaluate(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> TermValue:
         q = (kin_a, kin_b)[self.side].q
-        value, grad, margin = _kernels.joint_limits(q, self.q_min, self.q_max, self.scale, *self.shape)
+        value, grad, margin = _cost_kernels.joint_limits(q, self.q_min, self.q_max, self.scale, *self.shape)
         return _one_arm(self.side, value, grad, self.other_dof, margin, margin <= 0.0)
 
 
@@ -115,7 +115,7 @@ def manipulability_and_grad(A: np.ndarray, dA_dq: np.ndarray,
     i.e. <W dA_k, U diag(c) V^T>; it stays exact at rank loss (no division by a singular value).
     """
     weights = np.ones(A.shape[0]) if row_weights is None else np.asarray(row_weights, float)
-    return _kernels.manipulability(np.ascontiguousarray(A, float), np.ascontiguousarray(dA_dq, float), weights)
+    return _cost_kernels.manipulability(np.ascontiguousarray(A, float), np.ascontiguousarray(dA_dq, float), weights)
 
 
 class SingularityCost(CostTerm):
@@ -142,7 +142,7 @@ class SingularityCost(CostTerm):
 
     def evaluate(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> TermValue:
         w, dw = self.manipulability((kin_a, kin_b)[self.side])
-        f, df = _kernels.barrier_scalar(w, *self.shape)
+        f, df = _cost_kernels.barrier_scalar(w, *self.shape)
         return _one_arm(self.side, f, df * dw, self.other_dof, w, w <= self.params.floor)
 
 
@@ -165,7 +165,7 @@ class CollisionCost(CostTerm):
         return np.sqrt((diff * diff).sum(-1)) - self.radii_a[:, None] - self.radii_b[None, :]
 
     def evaluate(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> TermValue:
-        value, grad_a, grad_b, margin = _kernels.sphere_pairs(
+        value, grad_a, grad_b, margin = _cost_kernels.sphere_pairs(
             kin_a.sphere_centres, self.radii_a, kin_a.sphere_jacobians,
             kin_b.sphere_centres, self.radii_b, kin_b.sphere_jacobians, *self.shape)
         return TermValue(value, grad_a, grad_b, margin, margin <= 0.0)
@@ -192,7 +192,7 @@ class EnvironmentCost(CostTerm):
 
     def evaluate(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> TermValue:
         kin = (kin_a, kin_b)[self.side]
-        value, grad, margin = _kernels.environment(
+        value, grad, margin = _cost_kernels.environment(
             kin.sphere_centres, self.radii, self.use, kin.sphere_jacobians, self.plane_points,
             self.plane_normals, self.box_centres, self.box_halves, self.box_rotations, *self.shape)
         return _one_arm(self.side, value, grad, self.other_dof, margin, margin <= 0.0)
@@ -218,8 +218,8 @@ class SelfCollisionCost(CostTerm):
 
     def evaluate(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> TermValue:
         kin = (kin_a, kin_b)[self.side]
-        value, grad, margin = _kernels.listed_pairs(kin.sphere_centres, self.radii, kin.sphere_jacobians,
-                                                    self.first, self.second, *self.shape)
+        value, grad, margin = _cost_kernels.listed_pairs(kin.sphere_centres, self.radii, kin.sphere_jacobians,
+                                                         self.first, self.second, *self.shape)
         return _one_arm(self.side, value, grad, self.other_dof, margin, margin <= 0.0)
 
 
@@ -239,8 +239,10 @@ class CostEvaluation:
         return any(self.violated.values())
 
 
-FUSED_KINDS: dict[type[CostTerm], int] = {JointLimitCost: 0, SingularityCost: 1, CollisionCost: 2,
-                                           EnvironmentCost: 3, SelfCollisionCost: 4}
+FUSED_KINDS: dict[type[CostTerm], int] = {
+    JointLimitCost: _cost_kernels.KIND_JOINT_LIMITS, SingularityCost: _cost_kernels.KIND_SINGULARITY,
+    CollisionCost: _cost_kernels.KIND_COLLISION, EnvironmentCost: _cost_kernels.KIND_ENVIRONMENT,
+    SelfCollisionCost: _cost_kernels.KIND_SELF_COLLISION}
 """Built-in term types the compiled kernel evaluates (by exact type: a subclass is a user term)."""
 
 
@@ -311,24 +313,24 @@ class _FusedPlan:
     def _entry(kind: int, term: CostTerm, arms: tuple[Arm, Arm]
                ) -> tuple[int, dict[str, np.ndarray], tuple[np.ndarray, ...] | None] | None:
         """(side, slot data the term needs, its obstacles) or None when it cannot be fused."""
-        if kind == 2:
+        if kind == _cost_kernels.KIND_COLLISION:
             c = cast(CollisionCost, term)
             same = (np.array_equal(c.radii_a, arms[0].sphere_radii) and np.array_equal(c.radii_b, arms[1].sphere_radii))
             return (0, {}, None) if same else None
         side = cast(int, term.side)  # type: ignore[attr-defined]
         arm = arms[side]
-        if kind == 0:
+        if kind == _cost_kernels.KIND_JOINT_LIMITS:
             j = cast(JointLimitCost, term)
             if j.q_min.size != arm.dof or cast(Arm, arms[1 - side]).dof != j.other_dof:
                 return None
             return side, {"limits": np.array([j.q_min, j.q_max, j.scale])}, None
-        if kind == 1:
+        if kind == _cost_kernels.KIND_SINGULARITY:
             g = cast(SingularityCost, term)
             return (side, {"gamma": g.gamma}, None) if arms[1 - side].dof == g.other_dof else None
         radii = cast("EnvironmentCost | SelfCollisionCost", term).radii
         if not np.array_equal(radii, arm.sphere_radii) or arms[1 - side].dof != term.other_dof:  # type: ignore[attr-defined]
             return None
-        if kind == 3:
+        if kind == _cost_kernels.KIND_ENVIRONMENT:
             e = cast(EnvironmentCost, term)
             return side, {"use": e.use}, (e.plane_points, e.plane_normals, e.box_centres, e.box_halves,
                                           e.box_rotations)
@@ -384,7 +386,7 @@ class ConstraintCost:
     def evaluate(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> CostEvaluation:
         """H, gradients and per-term details from two snapshots (no kinematics recomputed).
 
-        One compiled call (_kernels.constraint_cost) evaluates the built-in terms of ``term_list``
+        One compiled call (_cost_kernels.constraint_cost) evaluates the built-in terms of ``term_list``
         in their order; the other terms' ``evaluate`` are added beside it. With built-in terms only
         the result equals :meth:`evaluate_by_term` to the last bit; with user terms H is summed in
         list order and the gradients equal it to rounding (the fused part is added first).
@@ -416,7 +418,7 @@ class ConstraintCost:
 
     def _fused(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> tuple:
         plan = self._plan
-        return _kernels.constraint_cost(
+        return _cost_kernels.constraint_cost(
             (kin_a.q, kin_a.J_tool, kin_a.dJ_tool_dq, kin_a.sphere_centres, kin_a.sphere_jacobians),
             (kin_b.q, kin_b.J_tool, kin_b.dJ_tool_dq, kin_b.sphere_centres, kin_b.sphere_jacobians),
             plan.data[0], plan.data[1], plan.obstacles, plan.plan, plan.shapes)

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hsc import _kernels
+from hsc import _environment_kernels
 from hsc.errors import LayoutError
 
 
@@ -63,7 +63,7 @@ class Box:
 
         Inside, the gradient is the normal of the nearest face (ties broken by axis order).
         """
-        return _kernels.box_distances(np.ascontiguousarray(points, float), self.centre,
+        return _environment_kernels.box_distances(np.ascontiguousarray(points, float), self.centre,
                                       self.half_extents, self.rotation)
 
 

@@ -17,8 +17,16 @@ _log = logging.getLogger(__name__)
 
 
 def compile_controller() -> None:
-    """Every kernel of ``SharedController.step`` (cost, laws, cue, stiffness bound, limits), in each mode."""
+    """Every kernel of ``SharedController.step`` (cost, laws, cue, stiffness bound, limits), in each mode,
+    and the two the tick does not reach: the energy tank a real device's loop runs per sample
+    (``EnergyTank.render``) and the public barrier (``hsc.costs.barrier``)."""
     import hsc
+    from hsc.costs import barrier
+    from hsc.params import JointLimitParams
+    from hsc.tank import EnergyTank
+
+    EnergyTank().render(np.zeros(6), np.zeros(6), 0.01)
+    barrier(np.ones(2), JointLimitParams())
 
     system = hsc.paper_system()
     objects = system.layout.objects if system.layout is not None else {}

@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hsc import _kernels
+from hsc import _vision_kernels
 from hsc.errors import InvalidConfiguration, InvalidParameter
 from hsc.params import require_positive
 
@@ -245,7 +245,7 @@ def point_interaction_matrix(x: float, y: float, Z: float) -> np.ndarray:
         raise InvalidConfiguration(f"interaction matrix needs depth Z >= {MIN_DEPTH} m, got {Z!r}")
     # [[-1/Z, 0, x/Z, x y, -(1 + x^2), y], [0, -1/Z, y/Z, 1 + y^2, -x y, -x]]; compiled, as the
     # controller's eq 7 kernel uses the same function
-    return _kernels.point_interaction(x, y, Z)
+    return _vision_kernels.point_interaction(x, y, Z)
 
 
 @dataclass(frozen=True)

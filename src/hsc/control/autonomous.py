@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hsc import _kernels
 from hsc.arm import ArmKinematics
+from hsc.control import _autonomous_kernels
 from hsc.control.kinematic_utils import scale_to_limits
 from hsc.control.status import ControlStatus
 from hsc.params import ControlParams
@@ -51,8 +51,9 @@ def _feature_xyz(feature: Feature) -> tuple[float, float, float]:
 
 def visual_task_jacobian(feature: Feature, kin_b: ArmKinematics) -> np.ndarray:
     """L_s J_B (2, n): image-feature velocity per joint velocity (eq 7's task Jacobian),
-    L_s blockdiag(R_cw, R_cw) J_B (compiled: _kernels.visual_task_jacobian)."""
-    return _kernels.visual_task_jacobian(*_feature_xyz(feature), _f64(kin_b.T_world_tool), _f64(kin_b.J_tool))
+    L_s blockdiag(R_cw, R_cw) J_B (compiled: _autonomous_kernels.visual_task_jacobian)."""
+    return _autonomous_kernels.visual_task_jacobian(*_feature_xyz(feature), _f64(kin_b.T_world_tool),
+                                                    _f64(kin_b.J_tool))
 
 
 _B_TARGET_LOST = ControlStatus.B_TARGET_LOST.value
@@ -67,14 +68,14 @@ def autonomous_arm_command(feature: Feature, kin_b: ArmKinematics, grad_qb_H: np
 
     With M = L_s J_B (visual_task_jacobian) and M^+ its damped inverse:
     qdot = k_B1 M^+ (s_d - s) - k_B2 (I - M^+ M) grad_qB H, then scaled to the joint limits
-    (compiled: _kernels.visual_servo).
+    (compiled: _autonomous_kernels.visual_servo).
     """
     # status bits as ints, one flag object at the end (enum.Flag operators are slow)
     if not feature.usable:
         qdot, scaled = scale_to_limits(-k_B2 * grad_qb_H, qdot_max)
         status = _B_TARGET_LOST | (_B_VELOCITY_SCALED if scaled else 0)
         return AutonomousCommand(qdot, None, None, ControlStatus(status))
-    qdot, M, P, damped, scaled = _kernels.visual_servo(
+    qdot, M, P, damped, scaled = _autonomous_kernels.visual_servo(
         *_feature_xyz(feature), _f64(kin_b.T_world_tool), _f64(kin_b.J_tool),
         _f64(grad_qb_H), _f64(qdot_max), _f64(params.feature_desired), params.k_B1, float(k_B2),
         params.damping_threshold, params.damping_max)

@@ -19,9 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hsc import _kernels
 from hsc.arm import ArmKinematics
 from hsc.conditions import Condition
+from hsc.control import _kinematic_kernels
 from hsc.control.autonomous import autonomous_arm_command
 from hsc.control.guard import all_finite, bounded_vector, check_feature, guard_outputs
 from hsc.control.guidance import guidance_force, saturated, wrench_caps
@@ -170,7 +170,7 @@ class SharedController:
             # ideal vision; the camera pose comes from the kinematics, so it needs no rigidity check,
             # and the camera-frame point is finite when the target is
             target = _vector(observation.target_b, 3, "observation.target_b")
-            X, Y, Z = _kernels.to_frame(kin_b.T_world_tool, target).tolist()
+            X, Y, Z = _kinematic_kernels.to_frame(kin_b.T_world_tool, target).tolist()
             x, y, Z, feature_status = _project(X, Y, Z, self.intrinsics)
             feature = Feature(x, y, Z, feature_status)
         else:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hsc import _kernels
+from hsc.control import _guidance_kernels
 from hsc.control.kinematic_utils import twist_rotation
 from hsc.control.operator_arm import S_TRANSLATION, SELECTION, OperatorCommand
 from hsc.control.status import Mode
@@ -35,7 +35,7 @@ def guidance_force(mode: Mode, command: OperatorCommand, grad_qa_H: np.ndarray, 
 
 def saturated(force: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, bool]:
     """Per-axis clamp at the device caps (6,) [N, N m] (``wrench_caps``), and whether it clamped."""
-    return _kernels.clamp(np.ascontiguousarray(force, dtype=float), np.ascontiguousarray(caps, dtype=float))
+    return _guidance_kernels.clamp(np.ascontiguousarray(force, dtype=float), np.ascontiguousarray(caps, dtype=float))
 
 
 def wrench_caps(profile: DeviceProfile) -> np.ndarray:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hsc import _kernels
+from hsc.control import _kinematic_kernels
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -21,8 +21,8 @@ def twist_rotation(R: np.ndarray) -> np.ndarray:
 
 
 def damped_inverse(M: np.ndarray, threshold: float, lambda_max: float) -> tuple[np.ndarray, bool]:
-    """Damped pseudo-inverse of M and whether damping was active (see _kernels.damped_pinv)."""
-    inv, _s_min, lam2 = _kernels.damped_pinv(np.ascontiguousarray(M, dtype=float), threshold, lambda_max)
+    """Damped pseudo-inverse of M and whether damping was active (see _kinematic_kernels.damped_pinv)."""
+    inv, _s_min, lam2 = _kinematic_kernels.damped_pinv(np.ascontiguousarray(M, dtype=float), threshold, lambda_max)
     return inv, lam2 > 0.0
 
 
@@ -31,5 +31,5 @@ def scale_to_limits(qdot: np.ndarray, qdot_max: np.ndarray) -> tuple[np.ndarray,
 
     The whole vector is scaled by one factor, so the direction of motion is kept.
     """
-    return _kernels.scale_to_limits(np.ascontiguousarray(qdot, dtype=float),
+    return _kinematic_kernels.scale_to_limits(np.ascontiguousarray(qdot, dtype=float),
                                     np.ascontiguousarray(qdot_max, dtype=float))

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hsc import _kernels
 from hsc.arm import ArmKinematics
+from hsc.control import _operator_arm_kernels
 from hsc.control.kinematic_utils import skew
 from hsc.control.status import ControlStatus, Mode
 from hsc.errors import InvalidParameter
@@ -50,9 +50,9 @@ def _f64(a: np.ndarray) -> np.ndarray:
 def bearing(T_world_gripper: np.ndarray, p_world_object: np.ndarray) -> tuple[np.ndarray, float]:
     """p = G_P_O / |G_P_O| in the gripper frame and d = |G_P_O| [m] (eq 9); p = p_d when d < 1 mm.
 
-    G_P_O = R^T (p_object - t) for T_world_gripper = [R t; 0 1] (compiled: _kernels.bearing).
+    G_P_O = R^T (p_object - t) for T_world_gripper = [R t; 0 1] (compiled: _operator_arm_kernels.bearing).
     """
-    return _kernels.bearing(_f64(T_world_gripper), _f64(p_world_object), P_DESIRED, MIN_BEARING_DISTANCE)
+    return _operator_arm_kernels.bearing(_f64(T_world_gripper), _f64(p_world_object), P_DESIRED, MIN_BEARING_DISTANCE)
 
 
 def bearing_interaction_matrix(p: np.ndarray, d: float) -> np.ndarray:
@@ -73,9 +73,9 @@ def alignment_twist(p: np.ndarray, d: float) -> np.ndarray:
 
     With e = P_p (p_d - p): L_p^T e = [-e / d; -p x e], so this equals
     ``bearing_interaction_pinv(p, d) @ (P_DESIRED - p)`` without building matrices
-    (compiled: _kernels.alignment_twist).
+    (compiled: _operator_arm_kernels.alignment_twist).
     """
-    return _kernels.alignment_twist(_f64(p), float(d), P_DESIRED)
+    return _operator_arm_kernels.alignment_twist(_f64(p), float(d), P_DESIRED)
 
 
 def shared_null_space(p: np.ndarray, d: float, orbit_distance: float = 0.0) -> np.ndarray:
@@ -85,9 +85,9 @@ def shared_null_space(p: np.ndarray, d: float, orbit_distance: float = 0.0) -> n
     written out (p x e_y = (-p_z, 0, p_x), p x e_x = (0, p_z, -p_y)). With ``orbit_distance``
     d0 > 0 and d < d0, n3 and n4 are scaled by d / d0 (still a basis of the same null space), so
     their rotation rate stays below 1/d0 rad/s per m/s instead of growing as 1/d
-    (compiled: _kernels.shared_null_space).
+    (compiled: _operator_arm_kernels.shared_null_space).
     """
-    return _kernels.shared_null_space(_f64(p), float(d), float(orbit_distance))
+    return _operator_arm_kernels.shared_null_space(_f64(p), float(d), float(orbit_distance))
 
 
 class ModeSwitch:
@@ -130,7 +130,8 @@ class OperatorCommand:
     status: ControlStatus
 
 
-_MODE_CODE = {Mode.TELEOP: 0, Mode.FAR: 1, Mode.NEAR: 2}  # as in _kernels.operator_arm
+_MODE_CODE = {Mode.TELEOP: _operator_arm_kernels.MODE_TELEOP, Mode.FAR: _operator_arm_kernels.MODE_FAR,
+              Mode.NEAR: _operator_arm_kernels.MODE_NEAR}
 _IDENTITY = np.eye(3)
 _A_NEAR_SINGULAR = ControlStatus.A_NEAR_SINGULAR.value
 _A_TARGET_TOO_CLOSE = ControlStatus.A_TARGET_TOO_CLOSE.value
@@ -151,11 +152,11 @@ def operator_arm_command(mode: Mode, kin_a: ArmKinematics, u_m: np.ndarray, p_wo
                 (d < params.hold_distance, or ``object_held``: u = k_A2 S T u_m, A_TARGET_TOO_CLOSE)
 
     and qdot = A u, scaled to the joint limits. The arithmetic runs in one compiled call
-    (_kernels.operator_arm, built from the kernels behind bearing, alignment_twist and
+    (_operator_arm_kernels.operator_arm, built from the kernels behind bearing, alignment_twist and
     shared_null_space).
     """
     R = _IDENTITY if R_world_master is None else _f64(R_world_master)
-    qdot, u, A, N_world, p, d, damped, too_close, scaled = _kernels.operator_arm(
+    qdot, u, A, N_world, p, d, damped, too_close, scaled = _operator_arm_kernels.operator_arm(
         _MODE_CODE[mode], _f64(kin_a.J_tool), _f64(kin_a.T_world_tool), _f64(u_m), _f64(p_world_object),
         _f64(grad_qa_H), _f64(qdot_max), R, params.k_A, params.k_A1, params.k_A2, params.orbit_distance,
         params.damping_threshold, params.damping_max, P_DESIRED, math.inf if object_held else params.hold_distance)

@@ -1,0 +1,61 @@
+"""Compiled post-processing of one arm's Pinocchio kinematics into the per-tick snapshot
+(hsc.arm.Arm.kinematics documents it, and the Hessian buffer order, docs/architecture.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_jit = njit(cache=True, nogil=True)
+
+
+@_jit
+def tool_and_spheres(J_spatial, hessian_raw, p, tool_cols, joint_poses, sphere_joint, sphere_local,
+                     sphere_cols):
+    """From Pinocchio's WORLD-convention Jacobian (6, n) and the tool joint's raw kinematic
+    Hessian buffer, build the tool-point Jacobian J_tool (6, n), its derivative (n, 6, n), the
+    sphere centres (S, 3) and their Jacobians (S, 3, n), all in world axes.
+
+    Spatial columns xi_j = (v_j, w_j) give point velocities v_j + w_j x c. Hessian buffer order
+    is (k, column, row) (see hsc.arm). Columns at and beyond ``tool_cols`` / ``sphere_cols[s]``
+    do not move the point and are zero.
+    """
+    n = J_spatial.shape[1]
+    H = hessian_raw.reshape((n, n, 6))  # [k, col, row] = d J_spatial[row, col] / dq_k
+    J_tool = np.zeros((6, n))
+    for j in range(tool_cols):
+        wx, wy, wz = J_spatial[3, j], J_spatial[4, j], J_spatial[5, j]
+        J_tool[0, j] = J_spatial[0, j] + wy * p[2] - wz * p[1]
+        J_tool[1, j] = J_spatial[1, j] + wz * p[0] - wx * p[2]
+        J_tool[2, j] = J_spatial[2, j] + wx * p[1] - wy * p[0]
+        J_tool[3, j], J_tool[4, j], J_tool[5, j] = wx, wy, wz
+    dJ = np.zeros((n, 6, n))
+    for k in range(n):
+        # dp/dq_k = J_tool_v[:, k]
+        px, py, pz = J_tool[0, k], J_tool[1, k], J_tool[2, k]
+        for j in range(tool_cols):
+            dvx, dvy, dvz = H[k, j, 0], H[k, j, 1], H[k, j, 2]
+            dwx, dwy, dwz = H[k, j, 3], H[k, j, 4], H[k, j, 5]
+            wx, wy, wz = J_spatial[3, j], J_spatial[4, j], J_spatial[5, j]
+            # d(v + w x p) = dv + dw x p + w x dp
+            dJ[k, 0, j] = dvx + dwy * p[2] - dwz * p[1] + wy * pz - wz * py
+            dJ[k, 1, j] = dvy + dwz * p[0] - dwx * p[2] + wz * px - wx * pz
+            dJ[k, 2, j] = dvz + dwx * p[1] - dwy * p[0] + wx * py - wy * px
+            dJ[k, 3, j], dJ[k, 4, j], dJ[k, 5, j] = dwx, dwy, dwz
+    S = sphere_local.shape[0]
+    centres = np.empty((S, 3))
+    SJ = np.zeros((S, 3, n))
+    for s in range(S):
+        T = joint_poses[sphere_joint[s]]
+        lx, ly, lz = sphere_local[s, 0], sphere_local[s, 1], sphere_local[s, 2]
+        cx = T[0, 0] * lx + T[0, 1] * ly + T[0, 2] * lz + T[0, 3]
+        cy = T[1, 0] * lx + T[1, 1] * ly + T[1, 2] * lz + T[1, 3]
+        cz = T[2, 0] * lx + T[2, 1] * ly + T[2, 2] * lz + T[2, 3]
+        centres[s, 0], centres[s, 1], centres[s, 2] = cx, cy, cz
+        for j in range(sphere_cols[s]):
+            wx, wy, wz = J_spatial[3, j], J_spatial[4, j], J_spatial[5, j]
+            SJ[s, 0, j] = J_spatial[0, j] + wy * cz - wz * cy
+            SJ[s, 1, j] = J_spatial[1, j] + wz * cx - wx * cz
+            SJ[s, 2, j] = J_spatial[2, j] + wx * cy - wy * cx
+    return J_tool, dJ, centres, SJ

@@ -1,0 +1,116 @@
+"""Compiled law of arm A, eqs 8-13 (hsc.control.operator_arm documents it). The mode codes
+(``MODE_*``) are declared here once; hsc.control.operator_arm maps its ``Mode`` onto them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from hsc.control._kinematic_kernels import damped_pinv, rotate_twist, scale_to_limits, to_frame
+
+_jit = njit(cache=True, nogil=True)
+
+# operator_arm's ``mode`` argument
+MODE_TELEOP = 0  # eq 8
+MODE_FAR = 1  # eq 13
+MODE_NEAR = 2  # eq 11
+
+
+@_jit
+def bearing(T_world_gripper, p_world_object, p_desired, min_distance):
+    """p = G_P_O / |G_P_O| (3,) and d = |G_P_O| (eq 9); p_desired when d < min_distance."""
+    P = to_frame(T_world_gripper, p_world_object)
+    d = np.sqrt(P[0] * P[0] + P[1] * P[1] + P[2] * P[2])
+    if d < min_distance:
+        return p_desired.copy(), d
+    return P / d, d
+
+
+@_jit
+def alignment_twist(p, d, p_desired):
+    """L_p^+ (p_d - p) (6,) of eq 11 via e = P_p (p_d - p): [-e / d; -p x e] / (1 + 1/d^2)."""
+    e0, e1, e2 = p_desired[0] - p[0], p_desired[1] - p[1], p_desired[2] - p[2]
+    pe = p[0] * e0 + p[1] * e1 + p[2] * e2
+    e0, e1, e2 = e0 - p[0] * pe, e1 - p[1] * pe, e2 - p[2] * pe
+    den = 1.0 + 1.0 / d**2
+    out = np.empty(6)
+    out[0], out[1], out[2] = (-e0 / d) / den, (-e1 / d) / den, (-e2 / d) / den
+    out[3] = -(p[1] * e2 - p[2] * e1) / den
+    out[4] = -(p[2] * e0 - p[0] * e2) / den
+    out[5] = -(p[0] * e1 - p[1] * e0) / den
+    return out
+
+
+@_jit
+def shared_null_space(p, d, orbit_distance):
+    """N = [n1 n2 n3 n4] (6, 4) of eq 12 in the gripper frame (see hsc.control.operator_arm)."""
+    px, py, pz = p[0], p[1], p[2]
+    N = np.zeros((6, 4))
+    for a in range(3):
+        N[a, 0] = p[a]
+        N[3 + a, 1] = p[a]
+    N[0, 2], N[1, 2], N[2, 2] = pz, 0.0, -px
+    N[3, 2], N[4, 2], N[5, 2] = px * py / d, -(1.0 - py * py) / d, pz * py / d
+    N[0, 3], N[1, 3], N[2, 3] = 0.0, pz, -py
+    N[3, 3], N[4, 3], N[5, 3] = (1.0 - px * px) / d, -py * px / d, -pz * px / d
+    if orbit_distance > 0.0 and d < orbit_distance:
+        scale = d / orbit_distance
+        for a in range(6):
+            N[a, 2] *= scale
+            N[a, 3] *= scale
+    return N
+
+
+@_jit
+def operator_arm(mode, J, T_world_gripper, u_m, p_world_object, grad, qdot_max, R_world_master, k_A, k_A1, k_A2,
+                 orbit_distance, threshold, lambda_max, p_desired, min_distance):
+    """Arm A's law: eq 8 (MODE_TELEOP), eq 13 (MODE_FAR) or eq 11 (MODE_NEAR), in world axes at
+    the TCP.
+
+    Returns qdot (scaled), u, the damped inverse A of J, N in world axes (zeros unless eq 11
+    ran), p, d and the flags damped, too close, scaled.
+    """
+    A, _s_min, lam2 = damped_pinv(J, threshold, lambda_max)
+    n = J.shape[1]
+    p, d = bearing(T_world_gripper, p_world_object, p_desired, min_distance)
+    u_view = rotate_twist(R_world_master, u_m)  # master twist in world axes
+    u = np.zeros(6)
+    N_world = np.zeros((6, 4))
+    too_close = False
+    if mode == MODE_TELEOP:  # eq 8
+        for a in range(6):
+            u[a] = k_A * u_view[a]
+    elif mode == MODE_FAR:  # eq 13: operator translates (S), orientation descends H (Z J_A^-T grad H)
+        for a in range(3):
+            u[a] = k_A1 * u_view[a]
+        for a in range(3, 6):
+            w = 0.0
+            for k in range(n):
+                w += A[k, a] * grad[k]
+            u[a] = -(k_A2 * w)
+    elif d < min_distance:  # near, bearing undefined: translation only
+        too_close = True
+        for a in range(3):
+            u[a] = k_A2 * u_view[a]
+    else:  # eq 11 in G, then in world axes
+        N = shared_null_space(p, d, orbit_distance)
+        align = alignment_twist(p, d, p_desired)
+        s0, s1, s2, s3 = u_m[2], u_m[5], u_m[0], u_m[1]  # Lambda u_m
+        u_g = np.empty(6)
+        for a in range(6):
+            u_g[a] = k_A1 * align[a] + k_A2 * (N[a, 0] * s0 + N[a, 1] * s1 + N[a, 2] * s2 + N[a, 3] * s3)
+        R = T_world_gripper
+        for half in range(0, 6, 3):
+            for a in range(3):
+                u[half + a] = R[a, 0] * u_g[half] + R[a, 1] * u_g[half + 1] + R[a, 2] * u_g[half + 2]
+                for c in range(4):
+                    N_world[half + a, c] = R[a, 0] * N[half, c] + R[a, 1] * N[half + 1, c] + R[a, 2] * N[half + 2, c]
+    qdot = np.empty(n)
+    for k in range(n):
+        acc = 0.0
+        for a in range(6):
+            acc += A[k, a] * u[a]
+        qdot[k] = acc
+    qdot, scaled = scale_to_limits(qdot, qdot_max)
+    return qdot, u, A, N_world, p, d, lam2 > 0.0, too_close, scaled
