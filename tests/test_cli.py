@@ -51,10 +51,20 @@ def test_every_help_example_parses_and_every_subcommand_describes_itself():
         assert child.description and "examples:" in text, name
 
 
-def _join(argv):
-    from hsc.cli import _join_negative_vectors
+def test_subcommands_keep_their_listing_order():
+    """hsc --help lists the subcommands in this order (each from its own module of hsc.cli)."""
+    from hsc.cli import build_parser
 
-    return _join_negative_vectors(argv)
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert list(sub.choices) == ["cost", "spheres", "layout", "trial", "study", "analyze", "export", "compile",
+                                 "teleop", "run", "sim-robot", "sim-device"]
+    assert [a.dest for a in sub._choices_actions] == list(sub.choices)  # every one has its help line
+
+
+def _join(argv):
+    from hsc.cli.common import join_negative_vectors
+
+    return join_negative_vectors(argv)
 
 
 def test_version_negative_vectors_and_defaults_in_help(capsys):

@@ -236,7 +236,7 @@ def test_ros2_camera_source_with_the_blob_on_recorded_images(cell) -> None:
 def test_study_vision_trial_functions_take_the_population() -> None:
     """``hsc study --vision V --population P``: one trial function per vision and population, each
     runs its population's participant (a novice moves differently from the expert)."""
-    from hsc.cli import _vision_trial_fn
+    from hsc.cli.study import vision_trial_fn
     from hsc.perception.study import TRIAL_FUNCTIONS, trial_function
     from hsc.population import POPULATIONS
     from hsc.study.runner import resolve_trial_fn
@@ -244,8 +244,8 @@ def test_study_vision_trial_functions_take_the_population() -> None:
     for vision in TRIAL_FUNCTIONS:
         for population in POPULATIONS:
             resolve_trial_fn(trial_function(vision, population))  # every pair names a function
-    assert _vision_trial_fn("tag", "novice") == "hsc.perception.study:tag_trial_novice"
-    assert _vision_trial_fn("truth", "novice") is None  # the population's own trial function then
+    assert vision_trial_fn("tag", "novice") == "hsc.perception.study:tag_trial_novice"
+    assert vision_trial_fn("truth", "novice") is None  # the population's own trial function then
     with pytest.raises(Exception, match="unknown population"):
         trial_function("tag", "beginner")
     kwargs = {"subject": 1, "seed": 0, "system": None, "params": None, "rates": None}
