@@ -93,6 +93,19 @@ def test_seven_dof_term_gradients(seven_dof_system: hsc.DualArmSystem, name: str
     check_term(seven_dof_system, term, seed=100 + PAPER_TERMS.index(name))
 
 
+def test_environment_gradients_with_tilted_obstacles(system: hsc.DualArmSystem) -> None:
+    """h_E with a tilted plane and a rotated box in the arms' reach: every component of the
+    obstacles' normals takes part (the paper scene's floor and table are axis aligned)."""
+    c, s = np.cos(0.4), np.sin(0.4)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    tilted = hsc.Environment((hsc.Plane("slope", np.array([0.0, 0.0, 0.1]), np.array([0.3, -0.2, 1.0])),
+                              hsc.Box("crate", np.array([0.4, 0.3, 0.3]), np.array([0.2, 0.15, 0.1]), R)))
+    a, b = system.arm_a, system.arm_b
+    for side, arm, other in ((0, a, b), (1, b, a)):
+        term = hsc.costs.EnvironmentCost(side, arm, other, tilted, system.params.cost.environment)
+        check_term(system, term, seed=200 + side)
+
+
 def test_total_gradient_matches_finite_differences(system: hsc.DualArmSystem) -> None:
     for qa, qb in configurations(system, seed=7)[::5]:
         H, ga, gb = system.cost.value_and_grad(qa, qb)

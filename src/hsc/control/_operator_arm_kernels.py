@@ -16,6 +16,9 @@ MODE_TELEOP = 0  # eq 8
 MODE_FAR = 1  # eq 13
 MODE_NEAR = 2  # eq 11
 
+# Lambda of eq 11: the master twist component (index into u_m = [v, w]) that drives n1..n4 of eq 12
+LAMBDA_COMPONENTS = (2, 5, 0, 1)  # v_z, w_z, v_x, v_y
+
 
 @_jit
 def bearing(T_world_gripper, p_world_object, p_desired, min_distance):
@@ -96,7 +99,8 @@ def operator_arm(mode, J, T_world_gripper, u_m, p_world_object, grad, qdot_max, 
     else:  # eq 11 in G, then in world axes
         N = shared_null_space(p, d, orbit_distance)
         align = alignment_twist(p, d, p_desired)
-        s0, s1, s2, s3 = u_m[2], u_m[5], u_m[0], u_m[1]  # Lambda u_m
+        c0, c1, c2, c3 = LAMBDA_COMPONENTS
+        s0, s1, s2, s3 = u_m[c0], u_m[c1], u_m[c2], u_m[c3]  # Lambda u_m
         u_g = np.empty(6)
         for a in range(6):
             u_g[a] = k_A1 * align[a] + k_A2 * (N[a, 0] * s0 + N[a, 1] * s1 + N[a, 2] * s2 + N[a, 3] * s3)

@@ -31,7 +31,7 @@ MIN_BEARING_DISTANCE = 1e-3  # [m] below this the bearing p is undefined
 #   n3 (orbit, gripper x side) <- v_x      n4 (orbit, gripper y side)   <- v_y
 # The two unselected components, w_x and w_y, are locked on the device (footnote 1).
 SELECTION = np.zeros((4, 6))
-SELECTION[0, 2] = SELECTION[1, 5] = SELECTION[2, 0] = SELECTION[3, 1] = 1.0
+SELECTION[np.arange(4), _operator_arm_kernels.LAMBDA_COMPONENTS] = 1.0  # declared once, for the compiled law
 S_TRANSLATION = np.diag([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])  # S of eq 14
 Z_ROTATION = np.diag([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])  # Z of eq 14
 
