@@ -566,3 +566,64 @@ def test_catch_up_after_a_contact_is_bounded_by_the_following_window(system: hsc
     q = np.array(qs)
     acc = np.abs(q[2:] - 2 * q[1:-1] + q[:-2]) / 0.01**2
     assert acc[118:].max() <= 35.0
+
+
+# --- the rollout of a control period --------------------------------------------------------------
+
+def _mjdata_snapshot(plant: Plant) -> np.ndarray:
+    """Everything the next physics step starts from (state, warm start, inputs, warning counters),
+    the sensors, the sleep state and derived quantities of the last step, as one vector."""
+    m, d = plant.model, plant.data
+    spec = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
+    warnings = [d.warning[i].number for i in range(mujoco.mjtWarning.mjNWARNING)]
+    return np.concatenate([state, d.sensordata, d.qacc, d.qfrc_actuator, d.xpos.ravel(), d.efc_force[:d.nefc],
+                           [d.ncon], warnings, np.asarray(d.tree_asleep, float)])
+
+
+@pytest.mark.parametrize("gains", [PRESSING, dataclasses.replace(PRESSING, interpolate_commands=False,
+                                                                 acceleration_feedforward=False)],
+                         ids=["interpolated", "held"])
+def test_rollout_of_a_period_is_identical_to_stepping_one_by_one(system: hsc.DualArmSystem, gains: ServoGains,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """A touches B twice (A-B contacts start and end), then drives a joint into its upper limit and
+    back, gripper closing and opening: the plant that runs a period as one rollout where it can and
+    the one that always steps one by one give bit-identical mjData and states after every period."""
+    rolled, stepped = Plant(system, gains=gains), Plant(system, gains=gains, rollout=False)
+    runs = {"rollout": 0}
+    rollout_substeps = rolled._rollout_substeps
+
+    def counted(commands: np.ndarray) -> int:
+        runs["rollout"] += 1
+        return rollout_substeps(commands)
+
+    monkeypatch.setattr(rolled, "_rollout_substeps", counted)
+    monkeypatch.setattr(stepped, "_rollout_substeps", None)  # never called
+    push = np.zeros(6)
+    push[4] = 2.0  # A's joint 5 into its upper limit
+    q_max = system.arm_a.q_max[4]
+    states = [plant.reset(*system.configuration("pregrasp")) for plant in (rolled, stepped)]
+    for plant in (rolled, stepped):  # a warning the plant tolerates stays counted (a rollout restarts the counters)
+        plant.data.warning[mujoco.mjtWarning.mjWARN_BADCTRL].number = 1
+    at_limit, touching, periods = 0, [], 300 + 60
+    for k in range(periods):
+        qdot_a = _toward_b(system, states[0], _touch_twice(k)) if k < 260 else (push if k < 330 else -push)
+        qdot_b = np.full(6, 0.02 * np.sin(0.1 * k))
+        states = [plant.step(qdot_a, qdot_b, 100 <= k < 200) for plant in (rolled, stepped)]
+        np.testing.assert_array_equal(_mjdata_snapshot(rolled), _mjdata_snapshot(stepped), err_msg=f"period {k}")
+        a, b = (dataclasses.asdict(s) for s in states)
+        for field, value in a.items():
+            for key in value if isinstance(value, dict) else [None]:  # object_poses: per object
+                np.testing.assert_array_equal(value if key is None else value[key],
+                                              b[field] if key is None else b[field][key],
+                                              err_msg=f"{field} {key or ''} in period {k}")
+        touching.append(states[0].ab_in_contact)
+        at_limit += states[0].q_ref_a[4] == q_max
+    edges = np.diff(np.array(touching, dtype=int))
+    assert (edges == 1).sum() >= 2 and (edges == -1).sum() >= 2  # contacts started and ended, twice
+    if gains.interpolate_commands:
+        assert at_limit > 20  # the limit stop acted over many periods, those step one by one
+        assert 200 < runs["rollout"] < periods - at_limit
+    else:
+        assert at_limit > 20 and runs["rollout"] == periods  # a held command needs no per-step stop

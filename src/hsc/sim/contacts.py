@@ -18,6 +18,8 @@ fills from the same contact list in every step; :func:`ab_touching` is the equiv
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import mujoco
 import numpy as np
 
@@ -52,11 +54,24 @@ class ContactMonitor:
 
     def sample(self, data: mujoco.MjData) -> bool:
         """Update from the contacts of ``data``; True when a new event started."""
-        touching = self.touching(data)
-        started = touching and self._apart > self.merge_steps
-        self._apart = 0 if touching else self._apart + 1
-        self.in_contact = touching
-        self.events += int(started)
+        return self.count((self.touching(data),)) > 0
+
+    def count(self, touching: Iterable[bool | np.bool_]) -> int:
+        """Update from whether A and B touch after each of consecutive physics steps (e.g. the
+        A-B contact sensor recorded by a rollout); the new events."""
+        apart, merge = self._apart, self.merge_steps
+        now: bool | np.bool_ = self.in_contact
+        started = 0
+        for now in touching:
+            if now:
+                if apart > merge:
+                    started += 1
+                apart = 0
+            else:
+                apart += 1
+        self._apart = apart
+        self.in_contact = bool(now)
+        self.events += started
         return started
 
     def advance(self, model: mujoco.MjModel, data: mujoco.MjData, nstep: int) -> int:
@@ -68,23 +83,12 @@ class ContactMonitor:
                 self.sample(data)
             return self.events - before
         found = data.sensordata  # a view of mjData: every step writes the sensor into it
-        adr, step, merge = self._adr, mujoco.mj_step, self.merge_steps
-        apart = self._apart
-        touching = self.in_contact
-        started = 0
+        adr, step = self._adr, mujoco.mj_step
+        touching = []
         for _ in range(nstep):
             step(model, data)
-            touching = found[adr] > 0.0
-            if touching:
-                if apart > merge:
-                    started += 1
-                apart = 0
-            else:
-                apart += 1
-        self._apart = apart
-        self.in_contact = bool(touching)
-        self.events += started
-        return started
+            touching.append(found[adr] > 0.0)
+        return self.count(touching)
 
 
 def ab_touching(data: mujoco.MjData, geom_owner: np.ndarray) -> bool:

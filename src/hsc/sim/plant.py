@@ -28,6 +28,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import mujoco
+import mujoco.rollout
 import numpy as np
 
 from hsc.arm import Arm
@@ -44,6 +45,10 @@ __all__ = ["Plant", "PlantState", "ServoGains", "SimRates"]
 _WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS,
              mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL, mujoco.mjtWarning.mjWARN_INERTIA)
 KINEMATIC_TOLERANCE = 1e-9  # [m], [-]: largest MuJoCo-Pinocchio tool-pose difference accepted at build
+# a rollout runs a control period only while every servo target stays this far inside its limits [rad]
+LIMIT_MARGIN = 1e-9
+_FULL_PHYSICS = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)  # a rollout's initial state
+_USER_INPUTS = int(mujoco.mjtState.mjSTATE_USER)  # a rollout's per-step inputs: ctrl (first), applied forces, ...
 
 
 @dataclass(frozen=True)
@@ -94,17 +99,21 @@ class Plant:
     """Velocity-controlled dual-arm MuJoCo plant of a scene layout.
 
     ``Plant(scene=None, rates=None, *, gains=None, intrinsics=None, conveyor_speed=0.0,
-    contact_merge_time=0.1)``:
+    contact_merge_time=0.1, rollout=True)``:
     ``scene`` is a :class:`~hsc.system.DualArmSystem` (its arms and layout are used), a
     :class:`~hsc.layout.SceneLayout` (the arms are built from it) or None for the paper scene.
     The plant starts at the layout's ``home`` configuration if it has one, else at zero.
     ``contact_merge_time`` [s]: A-B separations shorter than this continue a collision event
     (:mod:`hsc.sim.contacts`; 0 counts every rising edge of the contact).
+    ``rollout``: run a control period's physics steps as one ``mujoco.rollout`` when no servo target
+    can reach a joint limit within it (the limit stop then cannot act; else step by step); False
+    always steps one by one with Python between the steps. The results are identical.
     """
 
     def __init__(self, scene: DualArmSystem | SceneLayout | None = None, rates: SimRates | None = None, *,
                  gains: ServoGains | None = None, intrinsics: CameraIntrinsics | None = None,
-                 conveyor_speed: float = 0.0, contact_merge_time: float = CONTACT_MERGE_TIME) -> None:
+                 conveyor_speed: float = 0.0, contact_merge_time: float = CONTACT_MERGE_TIME,
+                 rollout: bool = True) -> None:
         if scene is None:
             scene = load_layout()
         if isinstance(scene, DualArmSystem):
@@ -140,6 +149,12 @@ class Plant:
             raise InvalidParameter(f"contact_merge_time must be a finite number >= 0 [s], got {contact_merge_time!r}")
         # A-B contact events: separations shorter than contact_merge_time continue an event (hsc.sim.contacts)
         self._monitor = ContactMonitor(self.scene, round(contact_merge_time / self.rates.physics_dt))
+        if not isinstance(rollout, bool):
+            raise InvalidParameter(f"rollout must be a bool, got {rollout!r}")
+        # the rollout records the A-B contact sensor per step; a scene without it steps one by one
+        self._roller = mujoco.rollout.Rollout(nthread=0) if rollout and self.scene.ab_contact_adr >= 0 else None
+        n_sub = self.rates.substeps
+        self._substep_ramp = ((np.arange(n_sub) + 0.5) / n_sub)[:, None]  # midpoints of the substeps [-]
         self._geom_body_names = geom_body_names(self.model)
         self._ab_bodies_key = b""  # contact geom pairs of the cached A-B body list
         self._ab_bodies: tuple[tuple[str, str], ...] = ()
@@ -263,45 +278,80 @@ class Plant:
             # over the period, and the servo's torque feed-forward M(q) of it (ServoGains)
             v_prev = self._v_applied
             q_ref = act[act_at]
-            # near a limit the end of the ramp is lowered so the target lands on it (never reversed)
-            v = np.minimum(v, np.maximum(0.0, 2.0 * (q_hi - q_ref) / T - v_prev))
-            v = np.maximum(v, np.minimum(0.0, 2.0 * (q_lo - q_ref) / T - v_prev))
+            # far from the limits (every target stays LIMIT_MARGIN inside them over the period whatever
+            # MuJoCo's rounding) none of the limit stops below can act: then one rollout runs the period
+            clear = self._roller is not None and _clear_of_limits(
+                q_ref.tolist(), v_prev.tolist(), v.tolist(), T, self._q_min_inside, self._q_max_inside)
+            if not clear:
+                # near a limit the end of the ramp is lowered so the target lands on it (never reversed)
+                v = np.minimum(v, np.maximum(0.0, 2.0 * (q_hi - q_ref) / T - v_prev))
+                v = np.maximum(v, np.minimum(0.0, 2.0 * (q_lo - q_ref) / T - v_prev))
             dv = v - v_prev
             applied = self.data.qfrc_applied
             if gains.acceleration_feedforward:
                 self._accel_full[self._qvel_at] = dv / T
                 mujoco.mj_mulM(m, self.data, self._tau_full, self._accel_full)
                 applied[self._qvel_at] = self._tau_full[self._qvel_at]
-            h = T / n_sub
-            events = 0
-            for i in range(n_sub):
-                # midpoint of the substep: the target advances by exactly T (v_prev + v) / 2 per period
-                v_i = v_prev + dv * ((i + 0.5) / n_sub)
+            # midpoint of each substep: the target advances by exactly T (v_prev + v) / 2 per period
+            v_sub = v_prev + dv * self._substep_ramp
+            if clear:
+                events = self._rollout_substeps(v_sub)
+                self._v_applied = v
+            else:
+                h = T / n_sub
+                events = 0
+                for v_i in v_sub:
+                    q_ref = act[act_at]
+                    v_i = np.minimum(np.maximum(v_i, (q_lo - q_ref) / h), (q_hi - q_ref) / h)  # stop targets at limits
+                    ctrl[target_at] = v_i
+                    ctrl[feedforward_at] = v_i
+                    events += self._monitor.advance(m, self.data, 1)
                 q_ref = act[act_at]
-                v_i = np.minimum(np.maximum(v_i, (q_lo - q_ref) / h), (q_hi - q_ref) / h)  # stop targets at limits
-                ctrl[target_at] = v_i
-                ctrl[feedforward_at] = v_i
-                events += self._monitor.advance(m, self.data, 1)
+                # a target stopped at a limit does not ramp on from the command it was stopped at
+                stopped = ((q_ref >= q_hi - 1e-12) & (v > 0.0)) | ((q_ref <= q_lo + 1e-12) & (v < 0.0))
+                self._v_applied = np.where(stopped, 0.0, v)
             if gains.acceleration_feedforward:
                 applied[self._qvel_at] = 0.0
-            q_ref = act[act_at]
-            # a target stopped at a limit does not ramp on from the command it was stopped at
-            stopped = ((q_ref >= q_hi - 1e-12) & (v > 0.0)) | ((q_ref <= q_lo + 1e-12) & (v < 0.0))
-            self._v_applied = np.where(stopped, 0.0, v)
             self._new_events = events
         else:
             # the command held over the period (zero-order hold), no torque feed-forward
             q_ref = act[act_at]
             v = np.minimum(np.maximum(v, (q_lo - q_ref) / T), (q_hi - q_ref) / T)  # stop targets at limits
-            ctrl[target_at] = v
-            ctrl[feedforward_at] = v
-            self._new_events = self._monitor.advance(m, self.data, n_sub)
+            if self._roller is not None:
+                self._new_events = self._rollout_substeps(np.broadcast_to(v, (n_sub, v.size)))
+            else:
+                ctrl[target_at] = v
+                ctrl[feedforward_at] = v
+                self._new_events = self._monitor.advance(m, self.data, n_sub)
         self._check_health()
         e = gains.max_following_error
         q = self._qpos[self._qpos_chain_at]
         act[self._act_at] = np.minimum(np.maximum(np.minimum(np.maximum(act[self._act_at], q - e), q + e),
                                                   self._q_min), self._q_max)
         return self.state()
+
+    def _rollout_substeps(self, commands: np.ndarray) -> int:
+        """The period's physics steps as one ``mujoco.rollout`` (a C loop over ``mj_step``): substep i
+        runs with the servo commands ``commands[i]`` (n_sub, n) [rad/s] (target rate and velocity
+        feed-forward of every arm joint), every other input of mjData (gripper, applied forces) as
+        set; the A-B contact sensor is recorded after each step. The new A-B contact events."""
+        m, d = self.model, self.data
+        mujoco.mj_getState(m, d, self._rollout_state0[0], _FULL_PHYSICS)
+        self._rollout_warmstart0[0] = d.qacc_warmstart
+        inputs = self._rollout_inputs[0]
+        mujoco.mj_getState(m, d, inputs[0], _USER_INPUTS)
+        inputs[1:] = inputs[0]
+        inputs[:, self._target_at] = commands
+        inputs[:, self._feedforward_at] = commands
+        counts = [w.number for w in self._all_warning_stats]
+        assert self._roller is not None
+        self._roller.rollout(self._rollout_models, self._rollout_datas, self._rollout_state0, self._rollout_inputs,
+                             control_spec=_USER_INPUTS, skip_checks=True, nstep=len(inputs),
+                             initial_warmstart=self._rollout_warmstart0, sensordata=self._rollout_sensors)
+        # the rollout restarts mjData's warning counters (and stops at a warning, which _check_health reports)
+        for w, c in zip(self._all_warning_stats, counts, strict=True):
+            w.number += c
+        return self._monitor.count((self._rollout_sensors[0, :, self.scene.ab_contact_adr] > 0.0).tolist())
 
     def _check_health(self) -> None:
         d = self.data
@@ -328,6 +378,14 @@ class Plant:
         self._sensordata = d.sensordata
         self._xpos, self._xmat = d.xpos, d.xmat
         self._warning_stats = [d.warning[w] for w in _WARNINGS]  # live views of mjData.warning
+        self._all_warning_stats = [d.warning[w] for w in range(mujoco.mjtWarning.mjNWARNING)]
+        # rollout buffers: initial state and warm start, per-step inputs, per-step sensors (one batch)
+        m, n_sub = self.model, self.rates.substeps
+        self._rollout_models, self._rollout_datas = [m], [d]
+        self._rollout_state0 = np.empty((1, mujoco.mj_stateSize(m, _FULL_PHYSICS)))
+        self._rollout_warmstart0 = np.empty((1, m.nv))
+        self._rollout_inputs = np.empty((1, n_sub, mujoco.mj_stateSize(m, _USER_INPUTS)))
+        self._rollout_sensors = np.empty((1, n_sub, m.nsensordata))
         a, b = self.scene.arm_a, self.scene.arm_b
         # servo commands of both arms as one vector [A | B]
         self._target_at = np.concatenate([a.target, b.target]).astype(np.intp)
@@ -335,6 +393,8 @@ class Plant:
         self._qpos_chain_at = np.concatenate([a.qpos, b.qpos]).astype(np.intp)
         self._q_min = np.concatenate([a.q_min, b.q_min])
         self._q_max = np.concatenate([a.q_max, b.q_max])
+        self._q_min_inside = (self._q_min + LIMIT_MARGIN).tolist()  # [rad] bounds of _clear_of_limits
+        self._q_max_inside = (self._q_max - LIMIT_MARGIN).tolist()
         self._qdot_max = np.concatenate([self.arm_a.qdot_max, self.arm_b.qdot_max]).astype(float)
         self._qdot_min = -self._qdot_max
         self._gripper_ctrl_a = _slice(a.gripper_target)
@@ -439,6 +499,19 @@ def _check_same_arm(arm: Arm, index: ArmIndex) -> None:
         raise ModelError(f"arm {arm.name!r}: Pinocchio joints {arm.joint_names} differ from the MuJoCo chain {names}")
     if not (np.allclose(arm.q_min, index.q_min) and np.allclose(arm.q_max, index.q_max)):
         raise ModelError(f"arm {arm.name!r}: joint limits of Pinocchio and MuJoCo differ")
+
+
+def _clear_of_limits(q_ref: list[float], v_prev: list[float], v: list[float], T: float,
+                     q_min_inside: list[float], q_max_inside: list[float]) -> bool:
+    """Whether every servo target stays strictly within ``[q_min_inside, q_max_inside]`` [rad] over a
+    control period of T [s] whose velocity reference ramps from ``v_prev`` to ``v`` [rad/s]: a ramp
+    moves the target at most ``T max(v_prev, v, 0)`` up and ``T min(v_prev, v, 0)`` down from
+    ``q_ref``. Python floats: for a dozen joints a loop beats a dozen small NumPy calls."""
+    for q, a, b, lo, hi in zip(q_ref, v_prev, v, q_min_inside, q_max_inside, strict=True):
+        up, down = (a, b) if a > b else (b, a)
+        if (up > 0.0 and q + T * up >= hi) or (down < 0.0 and q + T * down <= lo) or not lo < q < hi:
+            return False
+    return True
 
 
 _add = np.add.reduce  # ndarray.sum without its Python-level wrapper
