@@ -627,3 +627,30 @@ def test_rollout_of_a_period_is_identical_to_stepping_one_by_one(system: hsc.Dua
         assert 200 < runs["rollout"] < periods - at_limit
     else:
         assert at_limit > 20 and runs["rollout"] == periods  # a held command needs no per-step stop
+
+
+def test_a_period_rolls_out_only_when_no_limit_stop_can_act() -> None:
+    """The rollout's condition (hsc.sim.plant._clear_of_limits) against the ramp itself, for targets near
+    a limit moving at up to 2 rad/s either way: when it lets a period roll out, every substep's target
+    and the end of the ramp stay inside the limits, so neither the landing of the ramp nor the
+    per-substep stop would change a command; it refuses only periods that come within the bound."""
+    from hsc.sim.plant import LIMIT_MARGIN, _clear_of_limits
+
+    rng = np.random.default_rng(3)
+    T, n_sub = 0.01, 10
+    lo, hi = -1.0, 1.0
+    ramp = (np.arange(n_sub) + 0.5) / n_sub
+    rolled = 0
+    for _ in range(4000):
+        q_ref = rng.choice([lo, hi]) + rng.uniform(-0.03, 0.03)
+        q_ref = min(max(q_ref, lo), hi)
+        v_prev, v = rng.uniform(-2.0, 2.0, 2)
+        if not _clear_of_limits([q_ref], [v_prev], [v], T, [lo + LIMIT_MARGIN], [hi - LIMIT_MARGIN]):
+            assert max(q_ref + T * max(v_prev, v, 0.0) - hi, lo - q_ref - T * min(v_prev, v, 0.0)) > -2 * LIMIT_MARGIN
+            continue
+        rolled += 1
+        targets = q_ref + T / n_sub * np.cumsum(v_prev + (v - v_prev) * ramp)
+        assert lo < q_ref < hi and np.all((targets > lo + LIMIT_MARGIN) & (targets < hi - LIMIT_MARGIN))
+        landed = min(v, max(0.0, 2.0 * (hi - q_ref) / T - v_prev))
+        assert max(landed, min(0.0, 2.0 * (lo - q_ref) / T - v_prev)) == v
+    assert 1000 < rolled < 3000
