@@ -158,7 +158,7 @@ class Plant:
         self._geom_body_names = geom_body_names(self.model)
         self._ab_bodies_key = b""  # contact geom pairs of the cached A-B body list
         self._ab_bodies: tuple[tuple[str, str], ...] = ()
-        self._warnings = [0] * len(_WARNINGS)  # counts of mjData.warning[_WARNINGS] after the last check
+        self._warnings = [0] * int(mujoco.mjtWarning.mjNWARNING)  # mjData.warning counts after the last check
         self._index_plant_data()
         self._gripper_closed = False
         self._new_events = 0
@@ -244,7 +244,7 @@ class Plant:
             set_arm_configuration(m, d, index, q)
         mujoco.mj_forward(m, d)
         self._monitor.reset()
-        self._warnings = [w.number for w in self._warning_stats]
+        self._warnings = self._warning_counts.tolist()
         self._gripper_closed = False
         self._new_events = 0
         self._broken = None
@@ -336,29 +336,29 @@ class Plant:
         feed-forward of every arm joint), every other input of mjData (gripper, applied forces) as
         set; the A-B contact sensor is recorded after each step. The new A-B contact events."""
         m, d = self.model, self.data
-        mujoco.mj_getState(m, d, self._rollout_state0[0], _FULL_PHYSICS)
-        self._rollout_warmstart0[0] = d.qacc_warmstart
-        inputs = self._rollout_inputs[0]
+        mujoco.mj_getState(m, d, self._rollout_state0_row, _FULL_PHYSICS)
+        self._rollout_warmstart0_row[:] = d.qacc_warmstart
+        inputs = self._rollout_input_rows
         mujoco.mj_getState(m, d, inputs[0], _USER_INPUTS)
         inputs[1:] = inputs[0]
-        inputs[:, self._target_at] = commands
-        inputs[:, self._feedforward_at] = commands
-        counts = [w.number for w in self._all_warning_stats]
+        for target, feedforward, joints in self._servo_columns:
+            inputs[:, target] = inputs[:, feedforward] = commands[:, joints]
+        counts = self._warning_counts.tolist()
         assert self._roller is not None
         self._roller.rollout(self._rollout_models, self._rollout_datas, self._rollout_state0, self._rollout_inputs,
                              control_spec=_USER_INPUTS, skip_checks=True, nstep=len(inputs),
                              initial_warmstart=self._rollout_warmstart0, sensordata=self._rollout_sensors)
         # the rollout restarts mjData's warning counters (and stops at a warning, which _check_health reports)
-        for w, c in zip(self._all_warning_stats, counts, strict=True):
-            w.number += c
-        return self._monitor.count((self._rollout_sensors[0, :, self.scene.ab_contact_adr] > 0.0).tolist())
+        if any(counts):
+            self._warning_counts += counts
+        return self._monitor.count((self._rollout_ab_found > 0.0).tolist())
 
     def _check_health(self) -> None:
         d = self.data
-        counts = [w.number for w in self._warning_stats]
+        counts = self._warning_counts.tolist()
         fired: list[str] = []
         if counts != self._warnings:
-            fired = [w.name for w, c, c0 in zip(_WARNINGS, counts, self._warnings, strict=True) if c > c0]
+            fired = [w.name for w in _WARNINGS if counts[int(w)] > self._warnings[int(w)]]
         self._warnings = counts
         # a sum is finite iff every entry is, unless finite entries overflow it: then look closer
         qpos, qvel = self._qpos, self._qvel
@@ -377,15 +377,7 @@ class Plant:
         self._act, self._ctrl, self._qpos, self._qvel = d.act, d.ctrl, d.qpos, d.qvel
         self._sensordata = d.sensordata
         self._xpos, self._xmat = d.xpos, d.xmat
-        self._warning_stats = [d.warning[w] for w in _WARNINGS]  # live views of mjData.warning
-        self._all_warning_stats = [d.warning[w] for w in range(mujoco.mjtWarning.mjNWARNING)]
-        # rollout buffers: initial state and warm start, per-step inputs, per-step sensors (one batch)
-        m, n_sub = self.model, self.rates.substeps
-        self._rollout_models, self._rollout_datas = [m], [d]
-        self._rollout_state0 = np.empty((1, mujoco.mj_stateSize(m, _FULL_PHYSICS)))
-        self._rollout_warmstart0 = np.empty((1, m.nv))
-        self._rollout_inputs = np.empty((1, n_sub, mujoco.mj_stateSize(m, _USER_INPUTS)))
-        self._rollout_sensors = np.empty((1, n_sub, m.nsensordata))
+        self._warning_counts = d.warning.number  # a live view of mjData.warning[:].number
         a, b = self.scene.arm_a, self.scene.arm_b
         # servo commands of both arms as one vector [A | B]
         self._target_at = np.concatenate([a.target, b.target]).astype(np.intp)
@@ -410,13 +402,26 @@ class Plant:
         self._accel_full = np.zeros(self.model.nv)  # scratch of the acceleration feed-forward
         self._tau_full = np.zeros(self.model.nv)
         self._object_names = tuple(self.scene.objects)
-        self._object_bodies = np.array([obj.body for obj in self.scene.objects.values()], dtype=np.intp)
+        self._object_pose_at = _pose_gather(self.model.nbody, [obj.body for obj in self.scene.objects.values()])
         self._cube_half = tuple((0.5 * self._cube.size).tolist())
         fingers = a.gripper_geoms
         grip = self.scene.grip_contact_adr
         # cube_in_gripper from the sensors when each gripper link has one, else by scanning contacts
         self._grip_adr: tuple[int, ...] | None = grip if len(grip) == len(fingers) and min(grip, default=0) >= 0 \
             else None
+        # rollout buffers: initial state and warm start, per-step inputs, per-step sensors (one batch)
+        m, n_sub = self.model, self.rates.substeps
+        self._rollout_models, self._rollout_datas = [m], [d]
+        self._rollout_state0 = np.empty((1, mujoco.mj_stateSize(m, _FULL_PHYSICS)))
+        self._rollout_warmstart0 = np.empty((1, m.nv))
+        self._rollout_inputs = np.empty((1, n_sub, mujoco.mj_stateSize(m, _USER_INPUTS)))
+        self._rollout_sensors = np.empty((1, n_sub, m.nsensordata))
+        self._rollout_ab_found = self._rollout_sensors[0, :, self.scene.ab_contact_adr]  # A-B sensor per step
+        self._rollout_state0_row, self._rollout_warmstart0_row = self._rollout_state0[0], self._rollout_warmstart0[0]
+        self._rollout_input_rows = self._rollout_inputs[0]  # ctrl first: its columns are the actuators'
+        # per arm: its target-rate and feed-forward columns (slices where evenly spaced) and its joints in [A | B]
+        self._servo_columns = tuple((_slice(arm.target), _slice(arm.feedforward), slice(start, start + len(arm.target)))
+                                    for arm, start in ((a, 0), (b, len(a.target))))
 
     # --- observation ---------------------------------------------------------------------------
 
@@ -431,11 +436,8 @@ class Plant:
         qpos = self._qpos[self._qpos_at]
         qvel = self._qvel[self._qvel_at]
         act = self._act[self._act_at]
-        bodies = self._object_bodies
-        T = np.zeros((len(bodies), 4, 4))
-        T[:, :3, :3] = self._xmat[bodies].reshape(-1, 3, 3)
-        T[:, :3, 3] = self._xpos[bodies]
-        T[:, 3, 3] = 1.0
+        # the objects' poses (k, 4, 4) in one gather from [xmat | xpos | 0, 1]
+        T = np.concatenate((self._xmat.ravel(), self._xpos.ravel(), _ZERO_ONE))[self._object_pose_at]
         for a in (qpos, qvel, act, T):
             a.flags.writeable = False
         poses = dict(zip(self._object_names, T, strict=True))
@@ -512,6 +514,21 @@ def _clear_of_limits(q_ref: list[float], v_prev: list[float], v: list[float], T:
         if (up > 0.0 and q + T * up >= hi) or (down < 0.0 and q + T * down <= lo) or not lo < q < hi:
             return False
     return True
+
+
+_ZERO_ONE = np.array([0.0, 1.0])
+
+
+def _pose_gather(nbody: int, bodies: list[int]) -> np.ndarray:
+    """Indices (k, 4, 4) into ``[xmat (nbody, 9) | xpos (nbody, 3) | 0, 1]`` (flattened) that gather
+    the homogeneous world poses of ``bodies``."""
+    at = np.empty((len(bodies), 4, 4), dtype=np.intp)
+    for k, body in enumerate(bodies):
+        at[k, :3, :3] = 9 * body + np.arange(9).reshape(3, 3)
+        at[k, :3, 3] = 9 * nbody + 3 * body + np.arange(3)
+        at[k, 3] = 12 * nbody  # the 0
+        at[k, 3, 3] = 12 * nbody + 1  # the 1
+    return at
 
 
 _add = np.add.reduce  # ndarray.sum without its Python-level wrapper
