@@ -30,8 +30,8 @@ _AB = OWNER_A * OWNER_B  # product of the owners of an A-B geom pair (1 * 2); A-
 
 
 class ContactMonitor:
-    """Counts A-B contact events over physics steps; call :meth:`sample` after each ``mj_step``
-    (or let :meth:`advance` run the steps)."""
+    """Counts A-B contact events over physics steps; call :meth:`sample` after each ``mj_step``,
+    let :meth:`advance` run the steps, or :meth:`count` the sensor a rollout recorded per step."""
 
     def __init__(self, scene: Scene, merge_steps: int = 0) -> None:
         if isinstance(merge_steps, bool) or not isinstance(merge_steps, int) or merge_steps < 0:

@@ -11,7 +11,10 @@ The paper's slave side is simulated in V-REP with "velocity-controlled manipulat
    ``kp (q_ref - q) + kv (qdot_ref - qdot)`` plus gravity compensation and the torque feed-forward
    ``M(q) qddot_ref`` (:mod:`hsc.sim.config`); the gripper target moves to open or closed at the
    fingers' URDF speed; A-B contacts are sampled after every physics step
-   (:mod:`hsc.sim.contacts`, from MuJoCo contact sensors, so no Python scan of the contact list);
+   (:mod:`hsc.sim.contacts`, from MuJoCo contact sensors, so no Python scan of the contact list).
+   A period whose servo targets stay clear of the joint limits runs as one ``mujoco.rollout`` (a C
+   loop over the steps with each step's commands preset), else step by step with Python between
+   the steps; both give the same bits (docs/simulation.md, "One rollout per control period");
 3. q_ref is kept within ``max_following_error`` of q, MuJoCo's warnings are checked and a
    :class:`PlantState` is returned.
 
