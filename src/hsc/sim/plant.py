@@ -419,7 +419,8 @@ class Plant:
         self._rollout_warmstart0 = np.empty((1, m.nv))
         self._rollout_inputs = np.empty((1, n_sub, mujoco.mj_stateSize(m, _USER_INPUTS)))
         self._rollout_sensors = np.empty((1, n_sub, m.nsensordata))
-        self._rollout_ab_found = self._rollout_sensors[0, :, self.scene.ab_contact_adr]  # A-B sensor per step
+        # the A-B sensor per step (a rollout runs only when the scene has the sensor)
+        self._rollout_ab_found = self._rollout_sensors[0, :, self.scene.ab_contact_adr]
         self._rollout_state0_row, self._rollout_warmstart0_row = self._rollout_state0[0], self._rollout_warmstart0[0]
         self._rollout_input_rows = self._rollout_inputs[0]  # ctrl first: its columns are the actuators'
         # per arm: its target-rate and feed-forward columns (slices where evenly spaced) and its joints in [A | B]
