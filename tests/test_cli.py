@@ -56,7 +56,7 @@ def test_subcommands_keep_their_listing_order():
     from hsc.cli import build_parser
 
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    assert list(sub.choices) == ["cost", "spheres", "layout", "trial", "study", "analyze", "export", "compile",
+    assert list(sub.choices) == ["cost", "spheres", "layout", "trial", "study", "tune", "analyze", "export", "compile",
                                  "teleop", "run", "sim-robot", "sim-device"]
     assert [a.dest for a in sub._choices_actions] == list(sub.choices)  # every one has its help line
 

@@ -240,3 +240,23 @@ def test_the_paired_comparison_of_two_studies():
     assert ct["wilcoxon_p"] == pytest.approx(0.03125)  # all six differences negative: 2 / 2^6
     assert out["success"] == {"successes_tuned": 11, "successes_base": 12, "only_tuned": 0, "only_base": 1,
                               "mcnemar_p": 1.0}
+
+
+# ------------------------------------------------------------------------------------------ the command
+
+
+def test_hsc_tune_searches_writes_and_validates(tmp_path, bowl, capsys):
+    from hsc.cli import main
+
+    out = tmp_path / "cli"
+    code = main(["tune", str(out), "--points", "4", "--subjects", "0", "--conditions", "SHR", "--trial-fn", BOWL,
+                 "--executor", "serial", "--weights", "completion_time=1", "--validate-subjects", "2"])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert "4 points complete" in text and (out / "best.toml").is_file()
+    report = (out / "validation" / "report.md").read_text()
+    assert "2 held-out subjects (seed 1000), 16 paired trials" in report and "| completion_time |" in report
+    # a user error is one line and exit 2
+    code = main(["tune", str(tmp_path / "bad"), "--weights", "speed=1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "unknown objectives speed" in err[0]

@@ -8,12 +8,12 @@ import sqlite3
 import sys
 from collections.abc import Sequence
 
-from hsc.cli import compile_kernels, cost, layout, report, ros2, spheres, study, teleop, trial
+from hsc.cli import compile_kernels, cost, layout, report, ros2, spheres, study, teleop, trial, tune
 from hsc.cli.common import HelpFormatter, describe, epilog, join_negative_vectors
 from hsc.errors import HscError
 
 # the subcommands' modules, in the order hsc --help lists them; each adds its parsers and has its EXAMPLES
-SUBCOMMANDS = (cost, spheres, layout, trial, study, report, compile_kernels, teleop, ros2)
+SUBCOMMANDS = (cost, spheres, layout, trial, study, tune, report, compile_kernels, teleop, ros2)
 # one example (or a few) per subcommand, shown under its --help; None: under hsc --help
 EXAMPLES: dict[str | None, tuple[str, ...]] = {
     None: ("hsc trial --condition SHR --subject 0 --out out/trial", "hsc study --subjects 15 --out out/study",
