@@ -18,8 +18,8 @@ import pytest
 
 import hsc
 from hsc.control.status import ControlStatus, Mode
-from hsc.human import Hand, sample_subject
 from hsc.master import DeviceProfile, MasterDevice, MasterParams
+from hsc.operator import Hand, sample_subject
 from hsc.passivity import PassivityMonitor, master_port_energy
 from hsc.tank import EnergyTank, TankParams
 
@@ -127,7 +127,7 @@ def test_monitor_flags_mismatched_force_gain(system, mode):
 
 # --------------------------------------------------------------------------- the handle at its default damping
 # The tests above hold the handle with a 40 N s/m damper. Here it has the device's default friction
-# (MasterParams(): 0.3 kg, 2 N s/m) and is held by the simulated operator's hand (hsc.human.Hand, a
+# (MasterParams(): 0.3 kg, 2 N s/m) and is held by the simulated operator's hand (hsc.operator.Hand, a
 # spring-damper to a moving equilibrium, as in the trials); f_h is the hand's wrench. The slaves are
 # the paper's ideal velocity-controlled integrators: where this version of the controller has joint
 # rate limits, they are switched off (a slave lagging its law breaks eqs 21-23 like velocity scaling).

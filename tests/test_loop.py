@@ -124,20 +124,20 @@ def test_exception_in_a_tick_stops_everything_before_it_propagates(study: hsc.Du
 
 
 def test_clutch_zeroes_twist_cue_and_locks(study: hsc.DualArmSystem) -> None:
-    from hsc.human import SimulatedOperator, sample_subject
+    from hsc.operator import SimulatedOperator, sample_subject
 
     system = study
-    operator = SimulatedOperator(sample_subject(0, 0), "SHR", params=system.params.control)
+    operator = SimulatedOperator(sample_subject(0, 0), "SHR")
     controller = SharedController(system, Condition.parse("SHR"))
     cell = SimulatedCell(system, participant=operator)
     loop = ClosedLoop(controller, cell.robot_a, cell.robot_b, cell.device, cell.objects)
     _push_handle(cell)
-    operator.clutched = True
+    operator.clutch.engaged = True
     record = loop.tick(cell.time)
     np.testing.assert_array_equal(record.u_m, np.zeros(6))
     np.testing.assert_array_equal(record.wrench, np.zeros(6))
     assert not record.device_lost
-    operator.clutched = False
+    operator.clutch.engaged = False
     record = loop.tick(cell.time)
     assert np.linalg.norm(record.u_m) > 0.01
     np.testing.assert_array_equal(record.wrench, record.command.master_force)

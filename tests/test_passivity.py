@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from hsc.errors import InvalidConfiguration, InvalidParameter
-from hsc.human import Hand, sample_subject
 from hsc.master import MasterDevice, MasterParams
+from hsc.operator import Hand, sample_subject
 from hsc.passivity import (
     PassivityMonitor,
     PortHamiltonianForm,

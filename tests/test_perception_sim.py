@@ -237,8 +237,8 @@ def test_study_vision_trial_functions_take_the_population() -> None:
     """``hsc study --vision V --population P``: one trial function per vision and population, each
     runs its population's participant (a novice moves differently from the expert)."""
     from hsc.cli.study import vision_trial_fn
+    from hsc.operator.population import POPULATIONS
     from hsc.perception.study import TRIAL_FUNCTIONS, trial_function
-    from hsc.population import POPULATIONS
     from hsc.study.runner import resolve_trial_fn
 
     for vision in TRIAL_FUNCTIONS:

@@ -1,4 +1,4 @@
-"""Populations of virtual participants (hsc.population): the mechanics of the skill model.
+"""Populations of virtual participants (hsc.operator.population): the mechanics of the skill model.
 
 These tests check what each parameter does to the simulated operator (serial allocation, the
 believed master frame, the mental-rotation pause, crosstalk, slower and noisier rotation, depth
@@ -14,9 +14,10 @@ import pytest
 
 import hsc
 from hsc.errors import InvalidParameter
-from hsc.human import Phase, SimulatedOperator, _Percept, sample_subject
 from hsc.master import MasterDevice
-from hsc.population import (
+from hsc.operator import Percept, Phase, SimulatedOperator, sample_subject
+from hsc.operator.interface import handle_twist
+from hsc.operator.population import (
     EXPERT,
     LEARNING_EXPONENT,
     NOVICE,
@@ -27,10 +28,9 @@ from hsc.population import (
     learning_factor,
     population_skill,
     skill_at,
-    study_position,
     view_angle,
 )
-from hsc.trial import STUDY_PARAMS, make_participant
+from hsc.trial import STUDY_PARAMS, make_participant, study_position
 
 CUBE = np.array([-0.05, 0.0, 0.225])
 
@@ -41,11 +41,13 @@ def system() -> hsc.DualArmSystem:
 
 
 def _operator(system: hsc.DualArmSystem, condition: str = "T", skill: Skill | None = None,
+              profile_changes: dict[str, float] | None = None,
               **kwargs: object) -> tuple[SimulatedOperator, hsc.Command, MasterDevice, np.ndarray]:
-    profile = dataclasses.replace(sample_subject(0, 0), tremor_rms=0.0, motor_noise=0.0, depth_bias=0.0)
+    quiet = {"tremor_rms": 0.0, "motor_noise": 0.0, "depth_bias": 0.0}
+    profile = dataclasses.replace(sample_subject(0, 0), **{**quiet, **(profile_changes or {})})
     controller = hsc.SharedController(system, hsc.Condition.parse(condition))
     device = MasterDevice(controller.device)
-    operator = SimulatedOperator(profile, condition, params=system.params.control, device=controller.device,
+    operator = SimulatedOperator(profile, condition, device=controller.device,
                                  line_of_sight=np.array([0.0, 1.0, 0.0]), skill=skill, **kwargs)
     operator.reset(device)
     q_a, q_b = system.configuration("home")
@@ -137,19 +139,19 @@ def test_serial_allocation_in_teleoperation(system: hsc.DualArmSystem) -> None:
     for skill, share in ((EXPERT, 0.2), (dataclasses.replace(EXPERT, serial_share=0.0), 0.0)):
         operator, _, _, T_tcp = _operator(system, "T", skill)
         goal = T_tcp[:3, 3] + [0.3, 0.0, 0.0]
-        free = operator._wanted_gripper_twist(_Percept(0.0, T_tcp, _cube_pose(0.0), 0.085), goal, False)
+        free = operator.task.wanted_gripper_twist(Percept(0.0, T_tcp, _cube_pose(0.0), 0.085), goal, False)
         tol = operator.profile.orientation_tolerance
         # a cube turned so that the fingers must turn by 4 tolerances (yaw)
-        turned = _Percept(0.0, T_tcp, _cube_pose(4 * tol), 0.085)
-        u = operator._wanted_gripper_twist(turned, goal, True)
-        assert operator._orientation_error(turned) == pytest.approx(4 * tol, rel=1e-6)
+        turned = Percept(0.0, T_tcp, _cube_pose(4 * tol), 0.085)
+        u = operator.task.wanted_gripper_twist(turned, goal, True)
+        assert operator.task.orientation_error(turned) == pytest.approx(4 * tol, rel=1e-6)
         np.testing.assert_allclose(u[:3], share * free[:3], atol=1e-12)
         assert np.linalg.norm(u[3:]) > 0.0
-        aligned = _Percept(0.0, T_tcp, _cube_pose(0.5 * tol), 0.085)
-        np.testing.assert_allclose(operator._wanted_gripper_twist(aligned, goal, True)[:3], free[:3])
+        aligned = Percept(0.0, T_tcp, _cube_pose(0.5 * tol), 0.085)
+        np.testing.assert_allclose(operator.task.wanted_gripper_twist(aligned, goal, True)[:3], free[:3])
     shared, _, _, T_tcp = _operator(system, "S", dataclasses.replace(EXPERT, serial_share=0.0))
     goal = T_tcp[:3, 3] + [0.3, 0.0, 0.0]
-    u = shared._wanted_gripper_twist(_Percept(0.0, T_tcp, _cube_pose(4 * shared.profile.orientation_tolerance),
+    u = shared.task.wanted_gripper_twist(Percept(0.0, T_tcp, _cube_pose(4 * shared.profile.orientation_tolerance),
                                               0.085), goal, True)
     assert np.linalg.norm(u[:3]) == pytest.approx(shared.profile.peak_speed)
 
@@ -158,17 +160,17 @@ def test_novice_rotates_slower(system: hsc.DualArmSystem) -> None:
     """The angular speed aimed for is capped at angular_speed_factor x the subject's peak."""
     for factor in (1.0, 0.5):
         operator, _, _, T_tcp = _operator(system, "T", dataclasses.replace(EXPERT, angular_speed_factor=factor))
-        seen = _Percept(0.0, T_tcp, _cube_pose(0.7), 0.085)  # a large yaw error: the cap binds
-        u = operator._wanted_gripper_twist(seen, T_tcp[:3, 3].copy(), True)
+        seen = Percept(0.0, T_tcp, _cube_pose(0.7), 0.085)  # a large yaw error: the cap binds
+        u = operator.task.wanted_gripper_twist(seen, T_tcp[:3, 3].copy(), True)
         assert np.linalg.norm(u[3:]) == pytest.approx(factor * operator.profile.peak_angular_speed)
 
 
 def test_depth_misjudgement_grows_with_the_gain(system: hsc.DualArmSystem) -> None:
     far = CUBE + [0.0, -0.4, 0.2]
     for gain in (1.0, 2.0):
-        operator, _, _, _ = _operator(system, "T", dataclasses.replace(EXPERT, depth_bias_gain=gain))
-        operator.profile = dataclasses.replace(operator.profile, depth_bias=0.05)
-        np.testing.assert_allclose(operator.judged_cube_position(far, CUBE), CUBE + [0.0, 0.05 * gain, 0.0])
+        operator, _, _, _ = _operator(system, "T", dataclasses.replace(EXPERT, depth_bias_gain=gain),
+                                      {"depth_bias": 0.05})
+        np.testing.assert_allclose(operator.task.judged_cube_position(far, CUBE), CUBE + [0.0, 0.05 * gain, 0.0])
 
 
 def _first_moves(operator: SimulatedOperator, command: hsc.Command, device: MasterDevice,
@@ -210,8 +212,8 @@ def test_crosstalk_and_rotation_noise_enter_the_handle_twist(system: hsc.DualArm
     # noise: same seed, same Gauss-Markov draws; the angular part is scaled by the factor
     noisy = []
     for factor in (1.0, 3.0):
-        op, command, device, T_tcp = _operator(system, "T", dataclasses.replace(EXPERT, rotation_noise_factor=factor))
-        op.profile = dataclasses.replace(op.profile, motor_noise=0.1)
+        op, command, device, T_tcp = _operator(system, "T", dataclasses.replace(EXPERT, rotation_noise_factor=factor),
+                                               {"motor_noise": 0.1})
         _first_moves(op, command, device, T_tcp, 40)
         noisy.append((op.wanted_handle_twist.copy(), op._noise.copy()))
     (u_a, n_a), (u_b, n_b) = noisy
@@ -237,10 +239,11 @@ def test_novice_believes_a_turned_master_frame(system: hsc.DualArmSystem) -> Non
     missed = (1.0 - NOVICE.view_compensation) * view_angle(CUBE - system.arm_a.T_world_base[:3, 3])
     assert novice.movement_pause == pytest.approx(abs(missed) / NOVICE.mental_rotation_rate)
     np.testing.assert_allclose(novice._crosstalk, crosstalk_axes(NOVICE, 0, 0))
-    from hsc.control.status import Mode
-    G_believed = novice._constant_maps[Mode.TELEOP][0]
+    command = hsc.SharedController(system, cond).step(
+        hsc.Observation(*system.configuration("home"), CUBE, np.array([0.12, 0.03, 0.26])), np.zeros(6))
+    G_believed = novice.interface_map(command, Percept(0.0, np.eye(4), _cube_pose(), 0.085))
     wanted = np.array([0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
-    u = SimulatedOperator.handle_twist(G_believed, wanted)
+    u = handle_twist(G_believed, wanted)
     actual = system.params.control.k_A * u  # the controller's map: R_world_master = identity
     heading = math.atan2(actual[1], actual[0])
     assert heading == pytest.approx(-missed, abs=1e-3)

@@ -1,5 +1,5 @@
 """Trials of the user study in the simulated scene (paper sec. IV): the virtual participant
-(hsc.human) and the trial loop (hsc.trial).
+(hsc.operator) and the trial loop (hsc.trial).
 
 Every condition must be completable by one subject; repeated trials are identical; an
 impossible trial times out cleanly; with B still and no haptics some approaches hit B; the
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import hsc
-from hsc.human import RANGES, Hand, Phase, SimulatedOperator, SubjectProfile, sample_subject
 from hsc.master import MasterDevice
+from hsc.operator import RANGES, Hand, Phase, SimulatedOperator, SubjectProfile, sample_subject
 from hsc.trial import METRIC_KEYS, STUDY_PARAMS, TrialResult, run_trial
 
 CONDITIONS = [c.name for c in hsc.ALL_CONDITIONS]
@@ -283,7 +283,7 @@ def test_operator_holds_then_moves_toward_the_goal(study: hsc.DualArmSystem) -> 
     profile = dataclasses.replace(sample_subject(0, 0), tremor_rms=0.0, motor_noise=0.0, depth_bias=0.0,
                                   approach_height=0.12)
     controller = hsc.SharedController(system, hsc.Condition.parse("T"))
-    operator = SimulatedOperator(profile, "T", params=system.params.control, device=controller.device)
+    operator = SimulatedOperator(profile, "T", device=controller.device)
     device = MasterDevice(controller.device)
     operator.reset(device)
     q_a, q_b = system.configuration("home")
@@ -312,7 +312,7 @@ def _still_operator(condition: str = "T", **changes: float) -> tuple[SimulatedOp
     profile = dataclasses.replace(sample_subject(0, 0), tremor_rms=0.0, motor_noise=0.0, **changes)
     controller = hsc.SharedController(system, hsc.Condition.parse(condition))
     device = MasterDevice(controller.device)
-    operator = SimulatedOperator(profile, condition, params=system.params.control, device=controller.device,
+    operator = SimulatedOperator(profile, condition, device=controller.device,
                                  line_of_sight=np.array([0.0, 1.0, 0.0]))
     operator.reset(device)
     q_a, q_b = system.configuration("home")
@@ -324,22 +324,22 @@ def _still_operator(condition: str = "T", **changes: float) -> tuple[SimulatedOp
 def test_depth_misjudgement_bends_the_path_but_not_its_end() -> None:
     """The cube is seen depth_bias farther along the line of sight while the gripper is far from it,
     proportionally less within DEPTH_BIAS_RANGE, and exactly where it is at the grasp."""
-    from hsc.human import DEPTH_BIAS_RANGE
+    from hsc.operator.task import DEPTH_BIAS_RANGE
     operator, _, _ = _still_operator(depth_bias=0.05)
     cube = np.array([-0.05, 0.0, 0.225])
-    far = operator.judged_cube_position(cube + [0.0, -0.4, 0.2], cube)
+    far = operator.task.judged_cube_position(cube + [0.0, -0.4, 0.2], cube)
     np.testing.assert_allclose(far, cube + [0.0, 0.05, 0.0])
-    half = operator.judged_cube_position(cube + [0.0, 0.0, 0.5 * DEPTH_BIAS_RANGE], cube)
+    half = operator.task.judged_cube_position(cube + [0.0, 0.0, 0.5 * DEPTH_BIAS_RANGE], cube)
     np.testing.assert_allclose(half, cube + [0.0, 0.025, 0.0])
-    np.testing.assert_allclose(operator.judged_cube_position(cube, cube), cube)
+    np.testing.assert_allclose(operator.task.judged_cube_position(cube, cube), cube)
     unbiased, _, _ = _still_operator(depth_bias=0.0)
-    np.testing.assert_array_equal(unbiased.judged_cube_position(cube + [0.3, 0.0, 0.0], cube), cube)
+    np.testing.assert_array_equal(unbiased.task.judged_cube_position(cube + [0.3, 0.0, 0.0], cube), cube)
 
 
 def test_blocked_operator_backs_off_and_judges_better() -> None:
     """A gripper that does not follow the handle (pressed on B, or held by a cue) is given up after
     STUCK_TIME: the operator backs off 6 cm up and toward itself, and halves its depth misjudgement."""
-    from hsc.human import BACK_OFF_DISTANCE, BIAS_LEARNING, STUCK_TIME
+    from hsc.operator.task import BACK_OFF_DISTANCE, BIAS_LEARNING, STUCK_TIME
     operator, command, device = _still_operator(depth_bias=0.04)
     T_tcp = np.eye(4)
     T_tcp[:3, :3] = np.diag([1.0, -1.0, -1.0])  # pointing down
@@ -355,7 +355,7 @@ def test_blocked_operator_backs_off_and_judges_better() -> None:
     assert operator.phase is Phase.BACK_OFF and operator.blocked_count == 1
     assert 0.01 * k > operator.profile.visual_delay + STUCK_TIME - 0.02
     np.testing.assert_allclose(operator.goal, T_tcp[:3, 3] + [0.0, -BACK_OFF_DISTANCE, BACK_OFF_DISTANCE])
-    far = operator.judged_cube_position(T_tcp[:3, 3], T_cube[:3, 3])
+    far = operator.task.judged_cube_position(T_tcp[:3, 3], T_cube[:3, 3])
     assert far[1] == pytest.approx(0.04 * BIAS_LEARNING)
 
 

@@ -539,7 +539,7 @@ class MasterDevice:
     def kernel_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The live state (18,) and parameter vector of the step kernel (layouts in
         hsc._master_kernels), for compiled code that couples the device to a model of the hand
-        (hsc.human.Hand.drive). Writing the state moves the device; the parameters are read-only."""
+        (hsc.operator.hand.Hand.drive). Writing the state moves the device; the parameters are read-only."""
         return self._x, self._prm
 
     def substeps(self, dt: float) -> tuple[int, float]:

@@ -14,7 +14,7 @@ The cue's work on the master over a sample of length T is ``T f_out . u_m`` [J] 
 (6,) [N, N m] the wrench the device renders for the cue and ``u_m`` (6,) [m/s, rad/s] the handle
 twist (master frame W, hsc.master). Summed, ``E_cue = sum_k T f_out(k) . u_m(k)`` is the
 energy the cue has put into the master port (negative: energy the operator spent against it).
-In the simulated device loop (hsc._human_kernels) this is evaluated exactly as the device
+In the simulated device loop (hsc.operator._hand_kernel) this is evaluated exactly as the device
 integrates eq 2: per substep h, ``h (rendered - sat(lock)) . u1`` with u1 the post-substep twist,
 so it is the same work that enters the device's energy balance (hsc.master).
 
@@ -225,7 +225,7 @@ class EnergyTank:
     [N, N m], the handle twist u_m (6,) [m/s, rad/s] the sample's work is evaluated with (the
     latest measured twist at a real device's rate), and the sample length dt [s]; send f_out to
     the device. The simulated 1 kHz device loop books samples itself with the device's exact
-    work (:meth:`state_vector` is shared with hsc._human_kernels).
+    work (:meth:`state_vector` is shared with hsc.operator._hand_kernel).
 
     Args:
         params: TankParams (default: on, 0.5 J initial, 1 J capacity, 5 mJ threshold).

@@ -37,21 +37,22 @@ from hsc.conditions import ALL_CONDITIONS, Condition
 from hsc.control.controller import SharedController
 from hsc.devices.base import ObjectSource
 from hsc.errors import HscError, InvalidParameter, LayoutError
-from hsc.human import SimulatedOperator, SubjectProfile, sample_subject
 from hsc.layout import check_trial_layout
 from hsc.loop import ClosedLoop, LoopConfig, TickLog
 from hsc.master import DeviceProfile
+from hsc.operator.population import POPULATIONS, crosstalk_axes, population_skill, view_angle
+from hsc.operator.simulated_operator import SimulatedOperator
+from hsc.operator.subject import SubjectProfile, sample_subject
 from hsc.param_sets import DEFAULT_SET, load_parameter_set, parameter_set_label
 from hsc.params import SystemParams
 from hsc.passivity import PassivityMonitor, master_port_energy
-from hsc.population import POPULATIONS, crosstalk_axes, population_skill, study_position, view_angle
 from hsc.sim.cell import SimulatedCell
 from hsc.sim.config import SimRates
 from hsc.sim.plant import Plant
 from hsc.system import DualArmSystem, paper_system, system_from_layout
 
 __all__ = ["FIRST_MOTION_THRESHOLD", "LIFT_SUCCESS_HEIGHT", "METRIC_KEYS", "STUDY_PARAMS", "TrialResult",
-           "make_participant", "param_hash", "run_trial"]
+           "make_participant", "novice_trial", "paper_trial", "param_hash", "run_trial", "study_position"]
 
 # [rad/s] the task clock starts at the first tick with |qdot_a| (2-norm, commanded) above this: above the
 # ~0.02 rad/s that hand tremor alone causes, below the ~0.3 rad/s of a deliberate motion
@@ -146,13 +147,20 @@ def _line_of_sight(system: DualArmSystem, p_cube: np.ndarray) -> np.ndarray:
     return axis
 
 
+def study_position(subject: int, condition: str) -> int:
+    """Place 1..8 of ``condition`` in subject ``subject``'s order (the study's Williams square)."""
+    from hsc.study.design import condition_order  # late: hsc.study imports the trial
+
+    return condition_order(subject).index(condition) + 1
+
+
 def make_participant(system: DualArmSystem, condition: Condition, subject: int, seed: int, rates: SimRates,
                      profile: DeviceProfile, cube_position: np.ndarray | None = None, *, population: str = "expert",
                      position: int | None = None) -> SimulatedOperator:
     """The simulated participant of a trial (and of ``hsc teleop``'s ghost, ``hsc run --device sim``,
     ``hsc sim-device``): subject ``subject`` of population ``seed``, noise seeded with (seed, subject,
     condition index), looking along the line from arm A's base to the cube at ``cube_position``
-    [m, W] (default: the layout's cube). ``population`` (hsc.population: expert, novice, paper) sets
+    [m, W] (default: the layout's cube). ``population`` (hsc.operator.population: expert, novice, paper) sets
     its skill at study ``position`` (1..8; default the condition's place in the subject's Williams
     order); a novice's interface map uses the master frame it believes in (the true one turned
     toward its line of sight by the part of the view angle it does not compensate)."""
@@ -172,8 +180,7 @@ def make_participant(system: DualArmSystem, condition: Condition, subject: int, 
         extra = {"R_world_master": np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]),
                  "crosstalk": crosstalk_axes(skill, seed, subject),
                  "movement_pause": abs(missed) / skill.mental_rotation_rate}
-    return SimulatedOperator(sample_subject(subject, seed), condition, params=system.params.control, device=profile,
-                             control_dt=rates.control_dt,
+    return SimulatedOperator(sample_subject(subject, seed), condition, device=profile, control_dt=rates.control_dt,
                              noise_seed=(int(seed), int(subject), 1 + ALL_CONDITIONS.index(condition)),
                              object_size=_cube_size(system), line_of_sight=line_of_sight, skill=skill, **extra)
 
@@ -198,7 +205,7 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
         timeout: simulated time limit [s]; reaching it ends the trial as a failure.
         frame_callback: called as ``frame_callback(plant, t)`` at every control tick (video).
         population: "expert" (default, the original participant), "novice" or "paper" (4 experts
-            of every 15 subjects), hsc.population; position: the trial's place 1..8 in the study
+            of every 15 subjects), hsc.operator.population; position: the trial's place 1..8 in the study
             (default: the condition's place in the subject's order), which sets a novice's learning.
         param_set: the parameters' label for metrics.json (e.g. the ``--params`` file's path);
             default the name of the shipped set they equal, else "custom" (hsc.param_sets).
@@ -351,3 +358,15 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
         metrics["wall_time"] = time.perf_counter() - wall_start
     return TrialResult(metrics, series, profile, dict(operator.phase_times), tuple(operator.phase_log), first_motion,
                        (system.arm_a.joint_names, system.arm_b.joint_names), rates.control_dt)
+
+
+# the study's trial functions of the populations (hsc.operator.population.POPULATION_TRIAL_FN names them)
+def novice_trial(condition: Any, **kwargs: Any) -> TrialResult:
+    """:func:`run_trial` with the novice population (the study's trial function for
+    ``hsc study --population novice``)."""
+    return run_trial(condition, population="novice", **kwargs)
+
+
+def paper_trial(condition: Any, **kwargs: Any) -> TrialResult:
+    """:func:`run_trial` with the paper's mix (4 experts of 15, the others novices)."""
+    return run_trial(condition, population="paper", **kwargs)

@@ -7,9 +7,9 @@ import argparse
 import sys
 
 from hsc.cli.common import PARAMS_HELP
+from hsc.operator.population import POPULATION_TRIAL_FN, POPULATIONS
 from hsc.outputs import check_out_folder
 from hsc.param_sets import resolve_params
-from hsc.population import POPULATION_TRIAL_FN, POPULATIONS
 
 EXAMPLES: dict[str, tuple[str, ...]] = {
     "study": ("hsc study --subjects 15 --out out/study --workers 2", "hsc study import out/real trials.csv"),

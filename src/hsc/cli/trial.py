@@ -6,8 +6,8 @@ import argparse
 import sys
 
 from hsc.cli.common import PARAMS_HELP, layout_system
+from hsc.operator.population import POPULATIONS
 from hsc.param_sets import resolve_params
-from hsc.population import POPULATIONS
 
 EXAMPLES: dict[str, tuple[str, ...]] = {
     "trial": ("hsc trial --condition SHR --subject 0 --seed 0 --out out/trial",

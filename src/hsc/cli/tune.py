@@ -7,9 +7,9 @@ import argparse
 import sys
 
 from hsc.cli.common import PARAMS_HELP
+from hsc.operator.population import POPULATIONS
 from hsc.outputs import check_out_folder
 from hsc.param_sets import resolve_params
-from hsc.population import POPULATIONS
 
 EXAMPLES: dict[str, tuple[str, ...]] = {
     "tune": ("hsc tune out/tune --points 60 --subjects 0-3 --conditions SHR,THR",

@@ -25,6 +25,7 @@ from hsc.control import _kinematic_kernels
 from hsc.control.autonomous import autonomous_arm_command
 from hsc.control.guard import all_finite, bounded_vector, check_feature, guard_outputs
 from hsc.control.guidance import guidance_force, saturated, wrench_caps
+from hsc.control.interface_map import InterfaceMap, interface_map
 from hsc.control.limits import JointRateLimiter
 from hsc.control.operator_arm import LOCKED_AXES, ModeSwitch, OperatorCommand, operator_arm_command
 from hsc.control.status import ControlStatus, Mode
@@ -91,6 +92,9 @@ class Command:
     qdot_b_law: np.ndarray | None = None
     # S (6, 6) of the stiffness bound: the slave got S u_m and the cue is S^T f (identity when not limited)
     channel_scaling: np.ndarray | None = None
+    # the map of eq 8, 11 or 13 arm A's law applied to u_m (hsc.control.interface_map); in a guarded
+    # tick that of the phase, without this tick's null-space basis
+    interface: InterfaceMap | None = None
 
 
 class SharedController:
@@ -219,8 +223,11 @@ class SharedController:
             qdot_a, qdot_b, flags = self._limit_both(qdot_a, qdot_b, observation)
             status |= flags
         status = ControlStatus(status | a.status.value | b.status.value)
+        applied = interface_map(mode, self.params, self.R_world_master, null_space_world=a.N_world,
+                                translation_only=bool(a.status.value & _A_TARGET_TOO_CLOSE))
         return Command(qdot_a, qdot_b, force, mode, status, LOCKED_AXES[mode].copy(),
-                       cost, feature, a.distance, raw, kin_a.T_world_tool, kin_b.T_world_tool, a.qdot, b.qdot, S)
+                       cost, feature, a.distance, raw, kin_a.T_world_tool, kin_b.T_world_tool, a.qdot, b.qdot, S,
+                       applied)
 
     def _guarded(self, observation: Observation, kin_a: ArmKinematics, kin_b: ArmKinematics, cost: CostEvaluation,
                  status: int) -> Command:
@@ -234,7 +241,7 @@ class SharedController:
             status |= flags
         return Command(qdot_a, qdot_b, force, mode, ControlStatus(status), LOCKED_AXES[mode].copy(), cost, None,
                        float("nan"), force, kin_a.T_world_tool, kin_b.T_world_tool, np.zeros_like(qdot_a),
-                       np.zeros_like(qdot_b), None)
+                       np.zeros_like(qdot_b), None, interface_map(mode, self.params, self.R_world_master))
 
     def _limit_both(self, qdot_a: np.ndarray, qdot_b: np.ndarray,
                     observation: Observation) -> tuple[np.ndarray, np.ndarray, int]:

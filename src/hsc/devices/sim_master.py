@@ -1,6 +1,6 @@
 """The simulated haptic master as a :class:`~hsc.devices.base.HapticDevice`: the eq-2 handle of
 :class:`hsc.master.MasterDevice`, optionally held by the simulated participant
-(:class:`hsc.human.SimulatedOperator`, "ghost" mode in ``hsc teleop``).
+(:class:`hsc.operator.SimulatedOperator`, "ghost" mode in ``hsc teleop``).
 
 The device itself does not advance with the wall clock: a simulation advances it one control
 period at a time (:meth:`SimulatedMaster.advance`, called by :class:`hsc.sim.cell.SimulatedCell`),
@@ -27,7 +27,8 @@ from hsc.master import DeviceProfile, MasterDevice
 
 if TYPE_CHECKING:
     from hsc.control.controller import Command
-    from hsc.human import HandDrive, SimulatedOperator
+    from hsc.operator.hand import HandDrive
+    from hsc.operator.simulated_operator import SimulatedOperator
 
 __all__ = ["SimulatedMaster"]
 
@@ -37,8 +38,8 @@ _NO_LOCKS = np.zeros(6, dtype=bool)
 class SimulatedMaster:
     """``SimulatedMaster(device, clock, participant=None)``: eq 2 behind the HapticDevice seam.
 
-    ``participant`` is a :class:`hsc.human.SimulatedOperator` (its clutch and gripper become the
-    sample's buttons) or None. ``last_drive`` is the participant's :class:`hsc.human.HandDrive` of
+    ``participant`` is a :class:`hsc.operator.SimulatedOperator` (its clutch and gripper become the
+    sample's buttons) or None. ``last_drive`` is the participant's :class:`hsc.operator.HandDrive` of
     the last period (None without a participant).
     """
 

@@ -5,7 +5,7 @@ the runner imports these functions by name in its worker processes (``hsc.percep
 so each vision is one module-level function with the runner's signature. The camera runs at the
 defaults of :class:`hsc.devices.sim_camera.CameraTiming` (25 Hz, 40 ms latency, 320 x 240 px).
 
-``hsc study --vision V --population P`` (P novice or paper, :mod:`hsc.population`) uses the function
+``hsc study --vision V --population P`` (P novice or paper, :mod:`hsc.operator.population`) uses the function
 ``<V>_trial_<P>`` (e.g. ``tag_trial_novice``), the same trial with that population's participants;
 :func:`trial_function` names it. The expert functions are those without a suffix.
 """
@@ -15,8 +15,8 @@ from __future__ import annotations
 from typing import Any
 
 from hsc.errors import InvalidParameter
+from hsc.operator.population import POPULATIONS
 from hsc.perception.sim import SimVision
-from hsc.population import POPULATIONS
 
 __all__ = ["TRIAL_FUNCTIONS", "blob_trial", "ideal_trial", "tag_a_trial", "tag_trial", "trial_function"]
 

@@ -2,7 +2,7 @@
 
 It plays the part of a lab's device driver with a person at the handle, for trying ``hsc run
 --device ros2`` without hardware. The handle is the eq-2 master (:class:`hsc.master.MasterDevice`
-behind :class:`hsc.devices.sim_master.SimulatedMaster`), held by :class:`hsc.human.SimulatedOperator`
+behind :class:`hsc.devices.sim_master.SimulatedMaster`), held by :class:`hsc.operator.SimulatedOperator`
 exactly as in ``hsc trial``; only what the participant sees and feels comes over ROS 2:
 
 - it sees the scene: arm A's joint states (``/arm_a/joint_states``, matched by name; the gripper
@@ -33,6 +33,7 @@ import numpy as np
 
 from hsc.conditions import Condition
 from hsc.control.controller import Command
+from hsc.control.interface_map import interface_map
 from hsc.control.status import ControlStatus, Mode
 from hsc.devices.sim_master import SimulatedMaster
 from hsc.errors import InvalidParameter
@@ -144,8 +145,12 @@ class StandInDeviceNode:
             self.operator.perceive(t, self.system.arm_a.tool_pose(q_a), T_cube, opening)
             self.device.write_wrench(self.wrench)
             self.device.set_axis_locks(self.locks)
+            # the controller's phase and status arrive over ROS, its interface map does not: rebuilt
+            # from them with this node's gains (the participant evaluates it on what it sees)
+            too_close = ControlStatus.A_TARGET_TOO_CLOSE in self.status
             command = Command(qdot_a=np.zeros(self.system.arm_a.dof), qdot_b=np.zeros(self.system.arm_b.dof),
-                              master_force=self.wrench, mode=mode, status=self.status, locked_axes=self.locks)
+                              master_force=self.wrench, mode=mode, status=self.status, locked_axes=self.locks,
+                              interface=interface_map(mode, self.system.params.control, translation_only=too_close))
             self.device.advance(command, t, self.rates.master_ticks, self.rates.control_dt / self.rates.master_ticks)
         self.publish()
         self.periods += 1

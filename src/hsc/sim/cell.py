@@ -30,7 +30,7 @@ from hsc.sim.plant import Plant, PlantState
 from hsc.system import DualArmSystem
 
 if TYPE_CHECKING:
-    from hsc.human import SimulatedOperator
+    from hsc.operator.simulated_operator import SimulatedOperator
 
 __all__ = ["SimulatedCell"]
 
@@ -38,7 +38,7 @@ __all__ = ["SimulatedCell"]
 class SimulatedCell:
     """``SimulatedCell(system, rates, profile, participant=None, realtime=False)``.
 
-    ``participant``: a :class:`hsc.human.SimulatedOperator` (reset on the device here) or None.
+    ``participant``: a :class:`hsc.operator.simulated_operator.SimulatedOperator` (reset on the device here) or None.
     ``realtime``: stamp samples with ``time.monotonic()`` instead of simulated time.
     Attributes: ``plant``, ``robot_a``, ``robot_b``, ``objects``, ``device`` (the
     :class:`SimulatedMaster`), ``master`` (its :class:`MasterDevice`), ``state`` (latest PlantState).

@@ -25,7 +25,7 @@ trial can be run alone, in any order and on any machine, with the same result.
 The optional practice trial (the paper's "about ten minutes practicing", not analysed) uses
 the subject's first condition; under ``"per_trial"`` it has its own key, under
 ``"population"`` it repeats the first condition's trial (an expert does not learn; a novice's
-skill is that of its trial's place in the order, hsc.population, and the practice trial uses the first's).
+skill is that of its trial's place in the order, hsc.operator.population, and the practice trial uses the first's).
 """
 
 from __future__ import annotations

@@ -42,9 +42,10 @@ from hsc.conditions import Condition
 from hsc.control.controller import Command, SharedController
 from hsc.control.status import Mode
 from hsc.errors import HscError, InvalidConfiguration, InvalidParameter, LayoutError
-from hsc.human import FORCE_FADE_IN, SimulatedOperator
 from hsc.loop import ClosedLoop, LoopConfig
 from hsc.master import DeviceProfile, MasterDevice
+from hsc.operator.clutch import FORCE_FADE_IN
+from hsc.operator.simulated_operator import SimulatedOperator
 from hsc.params import SystemParams
 from hsc.sim.cell import SimulatedCell
 from hsc.sim.config import SimRates

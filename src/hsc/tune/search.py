@@ -28,8 +28,8 @@ from typing import Any
 
 from hsc.errors import HscError, InvalidParameter
 from hsc.extras import MissingExtra, install_hint
+from hsc.operator.population import POPULATION_TRIAL_FN
 from hsc.params import SystemParams
-from hsc.population import POPULATION_TRIAL_FN
 from hsc.study.design import CONDITION_NAMES, TrialSpec, condition_order
 from hsc.study.pool import TrialJob, TrialPool, check_importable
 from hsc.study.runner import DEFAULT_TRIAL_FN, rates_dict

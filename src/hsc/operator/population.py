@@ -1,7 +1,7 @@
 """Populations of virtual participants: how skilled a simulated operator is with the 6-DoF handle.
 
-A participant is a :class:`~hsc.human.SubjectProfile` (the person: delays, impedance, tremor, ...,
-drawn by :func:`hsc.human.sample_subject`) plus a :class:`Skill` (how well the person commands a
+A participant is a :class:`~hsc.operator.subject.SubjectProfile` (the person: delays, impedance,
+tremor, ..., drawn by :func:`hsc.operator.subject.sample_subject`) plus a :class:`Skill` (how well the person commands a
 full 6-DoF handle). The ``expert`` skill is the original model of docs/human-model.md, unchanged:
 exact knowledge of the interface map, 20 % translation kept while rotating. A ``novice`` adds what
 makes 6-DoF teleoperation hard for a newcomer, each value with its source or its status in
@@ -36,8 +36,8 @@ import numpy as np
 from hsc.errors import InvalidParameter
 
 __all__ = ["EXPERT", "LEARNING_EXPONENT", "NOVICE", "POPULATIONS", "POPULATION_TRIAL_FN", "PRACTICE_TRIALS",
-           "Skill", "crosstalk_axes", "is_expert", "learning_factor", "novice_trial", "paper_trial",
-           "population_skill", "skill_at", "study_position", "view_angle"]
+           "SERIAL_TRANSLATION_SHARE", "Skill", "crosstalk_axes", "is_expert", "learning_factor", "population_skill",
+           "skill_at", "view_angle"]
 
 # The paper's participants practised "about ten minutes" before the study (sec. IV-A). A novice's
 # trial lasts about a minute with its resets, so ten minutes are taken as PRACTICE_TRIALS trials.
@@ -46,6 +46,9 @@ PRACTICE_TRIALS = 10
 # 6-DoF teleoperation was found; practice curves of motor skills have exponents of a few tenths.
 LEARNING_EXPONENT = 0.4
 EXPERTS_PER_15 = 4  # the paper: 4 of its 15 subjects had used haptic interfaces before
+SERIAL_TRANSLATION_SHARE = 0.2  # [-] the expert's translation speed kept while the orientation error is over
+#                                  twice its tolerance (teleoperation only: in shared control the autonomy
+#                                  points); 6-DoF control allocated serially (Masliah & Milgram 2000)
 
 
 @dataclass(frozen=True)
@@ -68,7 +71,7 @@ class Skill:
     """
 
     name: str = "expert"
-    serial_share: float = 0.2
+    serial_share: float = SERIAL_TRANSLATION_SHARE
     view_compensation: float = 1.0
     mental_rotation_rate: float = math.inf
     crosstalk: float = 0.0
@@ -114,10 +117,10 @@ NOVICE = Skill(
 docs/human-model.md, "Populations"."""
 
 POPULATIONS = ("expert", "novice", "paper")
-# the study's trial function per population (the study folder records it, so a folder cannot be resumed
-# with another population); None: the default, hsc.trial.run_trial (the expert)
-POPULATION_TRIAL_FN: dict[str, str | None] = {"expert": None, "novice": "hsc.population:novice_trial",
-                                              "paper": "hsc.population:paper_trial"}
+# the study's trial function per population, by name (the study folder records it, so a folder cannot be
+# resumed with another population); None: the default, hsc.trial.run_trial (the expert)
+POPULATION_TRIAL_FN: dict[str, str | None] = {"expert": None, "novice": "hsc.trial:novice_trial",
+                                              "paper": "hsc.trial:paper_trial"}
 
 
 def learning_factor(position: int, practice_trials: int = PRACTICE_TRIALS,
@@ -163,13 +166,6 @@ def is_expert(population: str, subject: int) -> bool:
     return population == "expert"
 
 
-def study_position(subject: int, condition: str) -> int:
-    """Place 1..8 of ``condition`` in subject ``subject``'s order (the study's Williams square)."""
-    from hsc.study.design import condition_order  # late: hsc.study imports the trial
-
-    return condition_order(subject).index(condition) + 1
-
-
 def population_skill(population: str, subject: int, position: int) -> Skill:
     """The skill of subject ``subject`` of ``population`` at study position ``position``."""
     if is_expert(population, subject):
@@ -197,20 +193,3 @@ def crosstalk_axes(skill: Skill, seed: int, subject: int) -> np.ndarray:
     a /= np.linalg.norm(a)
     skew = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
     return skill.crosstalk * skew
-
-
-def _population_trial(population: str, condition: Any, **kwargs: Any) -> Any:
-    from hsc.trial import run_trial
-
-    return run_trial(condition, population=population, **kwargs)
-
-
-def novice_trial(condition: Any, **kwargs: Any) -> Any:
-    """:func:`hsc.trial.run_trial` with the novice population (the study's trial function for
-    ``hsc study --population novice``)."""
-    return _population_trial("novice", condition, **kwargs)
-
-
-def paper_trial(condition: Any, **kwargs: Any) -> Any:
-    """:func:`hsc.trial.run_trial` with the paper's mix (4 experts of 15, the others novices)."""
-    return _population_trial("paper", condition, **kwargs)

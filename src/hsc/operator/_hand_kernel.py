@@ -1,6 +1,6 @@
-"""Compiled hand model of :class:`hsc.human.Hand` and its coupling to the master device (eq 2).
+"""Compiled hand model of :class:`hsc.operator.hand.Hand` and its coupling to the master device (eq 2).
 
-The maths is documented in :class:`hsc.human.Hand`; this module runs it at the master rate
+The maths is documented in :class:`hsc.operator.hand.Hand`; this module runs it at the master rate
 without Python overhead. :func:`drive_device` integrates ``ticks`` master ticks of hand + device
 in one call: per tick the hand wrench f_h from the current handle state, the faded cue f_m, then
 one :func:`hsc._master_kernels.master_step`, with the cue passed through the energy tank of
