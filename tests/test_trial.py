@@ -2,20 +2,16 @@
 (hsc.operator) and the trial loop (hsc.trial).
 
 Every condition must be completable by one subject; repeated trials are identical; an
-impossible trial times out cleanly; with B still and no haptics some approaches hit B; the
-sampled subjects stay inside the documented ranges; the hand yields to a force by about f/K."""
+impossible trial times out cleanly; with B still and no haptics some approaches hit B. The
+participant's parts have their own tests (tests/test_operator_*.py)."""
 
 from __future__ import annotations
-
-import dataclasses
-import math
 
 import numpy as np
 import pytest
 
 import hsc
-from hsc.master import MasterDevice
-from hsc.operator import RANGES, Hand, Phase, SimulatedOperator, SubjectProfile, sample_subject
+from hsc.operator import Phase
 from hsc.trial import METRIC_KEYS, STUDY_PARAMS, TrialResult, run_trial
 
 CONDITIONS = [c.name for c in hsc.ALL_CONDITIONS]
@@ -199,199 +195,11 @@ def test_free_motion_joint_accelerations_within_the_limits(trials: dict[str, Tri
             assert ratio <= 1.05, (name, arm, ratio)
 
 
-def test_subjects_stay_in_their_ranges() -> None:
-    profiles = [sample_subject(s, seed) for seed in (0, 7) for s in range(100)]
-    for p in profiles:
-        for name, r in RANGES.items():
-            value = getattr(p, name)
-            assert r.low <= value <= r.high, (name, value)
-        assert p.rotational_damping == pytest.approx(0.05 * p.rotational_stiffness)
-        assert p.feedback_gain * p.visual_delay == pytest.approx(p.loop_gain_delay)
-    for name, r in RANGES.items():  # the draws use their ranges
-        values = np.array([getattr(p, name) for p in profiles])
-        assert values.min() < r.low + 0.25 * (r.high - r.low) and values.max() > r.high - 0.25 * (r.high - r.low)
-    assert sample_subject(3, 5) == sample_subject(3, 5)
-    assert sample_subject(3, 5) != sample_subject(4, 5) and sample_subject(3, 5) != sample_subject(3, 6)
-    with pytest.raises(hsc.InvalidParameter):
-        sample_subject(-1, 0)
-    with pytest.raises(hsc.InvalidParameter):
-        dataclasses.replace(sample_subject(0, 0), stiffness=1000.0)
-
-
-def test_hand_yields_to_a_force() -> None:
-    """A constant device wrench on a handle held by the hand (equilibrium fixed) deflects it by
-    about f/K and tau/K_r in steady state: the operator yields to the cue."""
-    profile = dataclasses.replace(sample_subject(0, 0), tremor_rms=0.0, motor_noise=0.0)
-    device = MasterDevice()
-    hand = Hand(profile, np.random.default_rng(0))
-    hand.reset(device.position, device.rotation)
-    f_m = np.array([3.0, -2.0, 1.0, 0.2, 0.0, -0.1])  # [N, N m]
-    for _ in range(3000):
-        device.step(f_m, hand.wrench(device, 1e-3), 1e-3)
-    np.testing.assert_allclose(device.position, f_m[:3] / profile.stiffness, rtol=0.02)
-    np.testing.assert_allclose(device.rotation_vector, f_m[3:] / profile.rotational_stiffness, rtol=0.05,
-                               atol=1e-4)
-    assert np.linalg.norm(device.twist) < 1e-4
-
-
-def test_hand_drive_equals_the_step_by_step_coupling() -> None:
-    """Hand.drive (one compiled call per control period) gives the same handle, hand state, mean
-    wrenches and port work as master-rate calls of Hand.wrench and MasterDevice.step, with locked
-    axes, a pending brace and the cue fading in; a non-finite cue is refused and changes nothing."""
-    profile = sample_subject(2, 1)
-    rng_seed, dt, ticks = 7, 1e-3, 10
-    f_m = np.array([2.0, -1.0, 0.5, 0.1, -0.05, 0.02])
-    mask = np.array([False, False, False, True, True, False])
-    devices, hands = [MasterDevice(), MasterDevice()], []
-    for device in devices:
-        hand = Hand(profile, np.random.default_rng(rng_seed))
-        hand.reset(device.position, device.rotation)
-        hand.command(np.array([0.05, -0.02, 0.01, 0.0, 0.0, 0.3]))
-        hand.brace(np.array([1.0, 0.0, -1.0, 0.0, 0.0, 0.05]), 0.05)
-        device.lock_axes(mask)
-        hands.append(hand)
-    fade_from, fade_time = 0.004, 0.02
-    for period in range(8):
-        t0 = period * ticks * dt
-        f_h_sum, f_m_sum, work = np.zeros(6), np.zeros(6), 0.0
-        for k in range(ticks):
-            fade = min(1.0, max(0.0, (t0 + (k + 1) * dt - fade_from) / fade_time))
-            f_h = hands[0].wrench(devices[0], dt)
-            step = devices[0].step(fade * f_m, f_h, dt)
-            f_h_sum, f_m_sum, work = f_h_sum + f_h, f_m_sum + fade * f_m, work + step.human_work
-        held = hands[1].drive(devices[1], f_m, ticks, dt, t0=t0, fade_from=fade_from, fade_time=fade_time)
-        np.testing.assert_allclose(held.f_h_mean, f_h_sum / ticks, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(held.f_m_mean, f_m_sum / ticks, rtol=1e-12, atol=1e-12)
-        assert held.human_work == pytest.approx(work, rel=1e-10, abs=1e-15)
-    np.testing.assert_allclose(devices[1].pose, devices[0].pose, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(devices[1].twist, devices[0].twist, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(hands[1].x_e, hands[0].x_e, atol=1e-14)
-    np.testing.assert_allclose(hands[1].R_e, hands[0].R_e, atol=1e-14)
-    assert devices[1].time == pytest.approx(devices[0].time)
-    assert np.linalg.norm(devices[0].position) > 1e-3  # the handle really moved
-    before = (devices[1].pose, hands[1].x_e)
-    with pytest.raises(hsc.InvalidConfiguration):
-        hands[1].drive(devices[1], np.array([np.nan, 0, 0, 0, 0, 0]), ticks, dt)
-    np.testing.assert_array_equal(devices[1].pose, before[0])
-    np.testing.assert_array_equal(hands[1].x_e, before[1])
-
-
-def test_operator_holds_then_moves_toward_the_goal(study: hsc.DualArmSystem) -> None:
-    """Before its reaction time the operator holds still; then it pushes the handle so that the
-    teleoperated gripper (u_A = k_A u_m, eq 8) heads for the pre-grasp point above the cube."""
-    system = study
-    profile = dataclasses.replace(sample_subject(0, 0), tremor_rms=0.0, motor_noise=0.0, depth_bias=0.0,
-                                  approach_height=0.12)
-    controller = hsc.SharedController(system, hsc.Condition.parse("T"))
-    operator = SimulatedOperator(profile, "T", device=controller.device)
-    device = MasterDevice(controller.device)
-    operator.reset(device)
-    q_a, q_b = system.configuration("home")
-    T_tcp = system.arm_a.tool_pose(q_a)
-    T_cube = np.eye(4)
-    T_cube[:3, 3] = [-0.05, 0.0, 0.225]
-    command = controller.step(hsc.Observation(q_a, q_b, T_cube[:3, 3], np.array([0.12, 0.03, 0.26])), np.zeros(6))
-    assert operator.plan_every == 2  # decisions at 50 Hz (PLAN_PERIOD) on the 100 Hz loop
-    for k in range(operator.delay_ticks + operator.plan_every):  # the first decision after the delay
-        operator.perceive(0.01 * k, T_tcp, T_cube, 0.085)
-        operator.plan(command, device)
-        if k < operator.delay_ticks:
-            assert not np.any(operator.wanted_handle_twist)
-    goal = T_cube[:3, 3] + [0.0, 0.0, 0.12]
-    v = system.params.control.k_A * operator.wanted_handle_twist[:3]
-    assert float(v @ (goal - T_tcp[:3, 3])) / (np.linalg.norm(v) * np.linalg.norm(goal - T_tcp[:3, 3])) > 0.999
-    assert np.linalg.norm(v) == pytest.approx(profile.peak_speed, rel=1e-3)  # the regularisation shrinks it
-    assert operator.phase is Phase.APPROACH and not operator.clutched and not operator.gripper_closed
-    assert math.isclose(operator.delay_ticks * 0.01, profile.visual_delay, abs_tol=0.005)
-
-
-def _still_operator(condition: str = "T", **changes: float) -> tuple[SimulatedOperator, hsc.Command, MasterDevice]:
-    """An operator (noise-free subject 0 with ``changes``) looking along +y, its device, and the
-    command of the home configuration."""
-    system = hsc.paper_system(STUDY_PARAMS)
-    profile = dataclasses.replace(sample_subject(0, 0), tremor_rms=0.0, motor_noise=0.0, **changes)
-    controller = hsc.SharedController(system, hsc.Condition.parse(condition))
-    device = MasterDevice(controller.device)
-    operator = SimulatedOperator(profile, condition, device=controller.device,
-                                 line_of_sight=np.array([0.0, 1.0, 0.0]))
-    operator.reset(device)
-    q_a, q_b = system.configuration("home")
-    command = controller.step(hsc.Observation(q_a, q_b, np.array([-0.05, 0.0, 0.225]),
-                                              np.array([0.12, 0.03, 0.26])), np.zeros(6))
-    return operator, command, device
-
-
-def test_depth_misjudgement_bends_the_path_but_not_its_end() -> None:
-    """The cube is seen depth_bias farther along the line of sight while the gripper is far from it,
-    proportionally less within DEPTH_BIAS_RANGE, and exactly where it is at the grasp."""
-    from hsc.operator.task import DEPTH_BIAS_RANGE
-    operator, _, _ = _still_operator(depth_bias=0.05)
-    cube = np.array([-0.05, 0.0, 0.225])
-    far = operator.task.judged_cube_position(cube + [0.0, -0.4, 0.2], cube)
-    np.testing.assert_allclose(far, cube + [0.0, 0.05, 0.0])
-    half = operator.task.judged_cube_position(cube + [0.0, 0.0, 0.5 * DEPTH_BIAS_RANGE], cube)
-    np.testing.assert_allclose(half, cube + [0.0, 0.025, 0.0])
-    np.testing.assert_allclose(operator.task.judged_cube_position(cube, cube), cube)
-    unbiased, _, _ = _still_operator(depth_bias=0.0)
-    np.testing.assert_array_equal(unbiased.task.judged_cube_position(cube + [0.3, 0.0, 0.0], cube), cube)
-
-
-def test_blocked_operator_backs_off_and_judges_better() -> None:
-    """A gripper that does not follow the handle (pressed on B, or held by a cue) is given up after
-    STUCK_TIME: the operator backs off 6 cm up and toward itself, and halves its depth misjudgement."""
-    from hsc.operator.task import BACK_OFF_DISTANCE, BIAS_LEARNING, STUCK_TIME
-    operator, command, device = _still_operator(depth_bias=0.04)
-    T_tcp = np.eye(4)
-    T_tcp[:3, :3] = np.diag([1.0, -1.0, -1.0])  # pointing down
-    T_tcp[:3, 3] = [-0.25, -0.17, 0.473]
-    T_cube = np.eye(4)
-    T_cube[:3, 3] = [-0.05, 0.0, 0.225]
-    steps = int((operator.profile.visual_delay + STUCK_TIME + 1.0) / 0.01)
-    for k in range(steps):
-        operator.perceive(0.01 * k, T_tcp, T_cube, 0.085)  # the gripper never moves
-        operator.plan(command, device)
-        if operator.phase is Phase.BACK_OFF:
-            break
-    assert operator.phase is Phase.BACK_OFF and operator.blocked_count == 1
-    assert 0.01 * k > operator.profile.visual_delay + STUCK_TIME - 0.02
-    np.testing.assert_allclose(operator.goal, T_tcp[:3, 3] + [0.0, -BACK_OFF_DISTANCE, BACK_OFF_DISTANCE])
-    far = operator.task.judged_cube_position(T_tcp[:3, 3], T_cube[:3, 3])
-    assert far[1] == pytest.approx(0.04 * BIAS_LEARNING)
-
-
-def test_operator_yields_to_the_cue_in_transit_only() -> None:
-    """With cue_compliance c the wanted handle twist moves by about c f along a steady felt cue f
-    far from the goal, and not at all within two position tolerances of it."""
-    c = 0.01
-    free, command, device = _still_operator(cue_compliance=0.0, depth_bias=0.0)
-    yielding, _, _ = _still_operator(cue_compliance=c, depth_bias=0.0)
-    f = np.array([0.0, -4.0, 0.0, 0.0, 0.0, 0.0])
-    T_cube = np.eye(4)
-    T_cube[:3, 3] = [-0.05, 0.0, 0.225]
-    pregrasp = T_cube[:3, 3] + [0.0, 0.0, yielding.profile.approach_height]
-    beside = 1.4 * yielding.profile.position_tolerance  # still approaching, within two tolerances
-    for p_tcp, expect in ((pregrasp + [0.0, 0.0, 0.3], c * f[:3]), (pregrasp + [beside, 0.0, 0.0], np.zeros(3))):
-        T_tcp = np.eye(4)
-        T_tcp[:3, :3] = np.diag([1.0, -1.0, -1.0])
-        T_tcp[:3, 3] = p_tcp
-        for op in (free, yielding):
-            op.reset(device)
-            for k in range(200):
-                op.perceive(0.01 * k, T_tcp, T_cube, 0.085)
-                op.feel(f)
-                op.plan(command, device)
-        shift = yielding.wanted_handle_twist[:3] - free.wanted_handle_twist[:3]
-        np.testing.assert_allclose(shift, expect, atol=2e-4)
-
-
 def test_bad_inputs() -> None:
     with pytest.raises(hsc.InvalidParameter):
         run_trial("XYZ")
     with pytest.raises(hsc.InvalidParameter):
         run_trial("T", timeout=-1.0)
-    with pytest.raises(hsc.InvalidParameter):
-        SimulatedOperator("subject 0", "T")  # type: ignore[arg-type]
-    assert isinstance(sample_subject(0), SubjectProfile)
 
 
 def test_task_clock_starts_at_the_operators_first_command(trials: dict[str, TrialResult]) -> None:

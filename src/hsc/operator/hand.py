@@ -99,6 +99,11 @@ class Hand:
         """Wanted equilibrium twist (6,) [m/s, rad/s] in W, held until the next call."""
         self._hs[_hk.H_CMD:_hk.H_CMD + 6] = twist
 
+    @property
+    def commanded_twist(self) -> np.ndarray:
+        """The wanted equilibrium twist (6,) [m/s, rad/s] in W of the last :meth:`command`."""
+        return self._hs[_hk.H_CMD:_hk.H_CMD + 6].copy()
+
     def brace(self, wrench: np.ndarray, duration: float) -> None:
         """Anticipate a device wrench (6,) [N, N m] that fades in over ``duration`` [s] from now:
         the equilibrium is shifted by -wrench/K (rotation: -torque/K_r) at the same rate, so the

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from hsc.control.interface_map import InterfaceMap
-from hsc.control.kinematic_utils import twist_rotation
+from hsc.errors import InvalidParameter
 
 __all__ = ["REGULARISATION", "ROTATION_WEIGHT", "InterfaceInversion", "handle_twist", "least_squares_map"]
 
@@ -52,9 +52,11 @@ class InterfaceInversion:
     """
 
     def __init__(self, R_world_master: np.ndarray | None = None) -> None:
-        self.R_world_master = None if R_world_master is None else np.asarray(R_world_master, dtype=float)
-        if self.R_world_master is not None:
-            twist_rotation(self.R_world_master)  # a (3, 3) matrix, else a clear error now
+        R = None if R_world_master is None else np.asarray(R_world_master, dtype=float)
+        if R is not None and (R.shape != (3, 3) or not np.all(np.isfinite(R))
+                              or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0):
+            raise InvalidParameter("R_world_master (the operator's view) must be a 3x3 rotation matrix")
+        self.R_world_master = R
         self._constant: dict[tuple[object, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     def maps(self, interface: InterfaceMap, T_world_gripper: np.ndarray,

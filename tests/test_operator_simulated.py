@@ -1,0 +1,119 @@
+"""The composed participant (hsc.operator.simulated_operator.SimulatedOperator): it holds still through
+its reaction time, then aims the handle through the published map; it yields to a felt cue in
+transit only; it clutches at the edge of the workspace; a Command without a map is refused clearly."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import hsc
+from hsc.master import MasterDevice
+from hsc.operator import Phase, SimulatedOperator, sample_subject
+from hsc.trial import STUDY_PARAMS
+from tests.operator_support import CUBE, cube_pose, still_operator, tcp_down
+
+
+@pytest.fixture(scope="module")
+def study() -> hsc.DualArmSystem:
+    return hsc.paper_system(STUDY_PARAMS)
+
+
+def test_operator_holds_then_moves_toward_the_goal(study: hsc.DualArmSystem) -> None:
+    """Before its reaction time the operator holds still; then it pushes the handle so that the
+    teleoperated gripper (u_A = k_A u_m, eq 8) heads for the pre-grasp point above the cube."""
+    system = study
+    profile = dataclasses.replace(sample_subject(0, 0), tremor_rms=0.0, motor_noise=0.0, depth_bias=0.0,
+                                  approach_height=0.12)
+    controller = hsc.SharedController(system, hsc.Condition.parse("T"))
+    operator = SimulatedOperator(profile, "T", device=controller.device)
+    device = MasterDevice(controller.device)
+    operator.reset(device)
+    q_a, q_b = system.configuration("home")
+    T_tcp = system.arm_a.tool_pose(q_a)
+    T_cube = np.eye(4)
+    T_cube[:3, 3] = [-0.05, 0.0, 0.225]
+    command = controller.step(hsc.Observation(q_a, q_b, T_cube[:3, 3], np.array([0.12, 0.03, 0.26])), np.zeros(6))
+    assert operator.plan_every == 2  # decisions at 50 Hz (PLAN_PERIOD) on the 100 Hz loop
+    for k in range(operator.delay_ticks + operator.plan_every):  # the first decision after the delay
+        operator.perceive(0.01 * k, T_tcp, T_cube, 0.085)
+        operator.plan(command, device)
+        if k < operator.delay_ticks:
+            assert not np.any(operator.wanted_handle_twist)
+    goal = T_cube[:3, 3] + [0.0, 0.0, 0.12]
+    v = system.params.control.k_A * operator.wanted_handle_twist[:3]
+    assert float(v @ (goal - T_tcp[:3, 3])) / (np.linalg.norm(v) * np.linalg.norm(goal - T_tcp[:3, 3])) > 0.999
+    assert np.linalg.norm(v) == pytest.approx(profile.peak_speed, rel=1e-3)  # the regularisation shrinks it
+    assert operator.phase is Phase.APPROACH and not operator.clutched and not operator.gripper_closed
+    assert math.isclose(operator.delay_ticks * 0.01, profile.visual_delay, abs_tol=0.005)
+
+
+def test_operator_yields_to_the_cue_in_transit_only() -> None:
+    """With cue_compliance c the wanted handle twist moves by about c f along a steady felt cue f
+    far from the goal, and not at all within two position tolerances of it."""
+    c = 0.01
+    free, command, device = still_operator(cue_compliance=0.0, depth_bias=0.0)
+    yielding, _, _ = still_operator(cue_compliance=c, depth_bias=0.0)
+    f = np.array([0.0, -4.0, 0.0, 0.0, 0.0, 0.0])
+    T_cube = np.eye(4)
+    T_cube[:3, 3] = [-0.05, 0.0, 0.225]
+    pregrasp = T_cube[:3, 3] + [0.0, 0.0, yielding.profile.approach_height]
+    beside = 1.4 * yielding.profile.position_tolerance  # still approaching, within two tolerances
+    for p_tcp, expect in ((pregrasp + [0.0, 0.0, 0.3], c * f[:3]), (pregrasp + [beside, 0.0, 0.0], np.zeros(3))):
+        T_tcp = np.eye(4)
+        T_tcp[:3, :3] = np.diag([1.0, -1.0, -1.0])
+        T_tcp[:3, 3] = p_tcp
+        for op in (free, yielding):
+            op.reset(device)
+            for k in range(200):
+                op.perceive(0.01 * k, T_tcp, T_cube, 0.085)
+                op.feel(f)
+                op.plan(command, device)
+        shift = yielding.wanted_handle_twist[:3] - free.wanted_handle_twist[:3]
+        np.testing.assert_allclose(shift, expect, atol=2e-4)
+
+
+def test_operator_clutches_at_the_edge_and_the_loop_gets_no_cue() -> None:
+    """Handle beyond the comfort radius with the wanted stroke pointing further out: the operator
+    clutches; while clutched hold_device renders no cue and no locks."""
+    operator, command, device = still_operator("T", depth_bias=0.0)
+    T_tcp = tcp_down(CUBE + [0.0, -0.3, 0.25])  # far from the goal: a long stroke
+    for k in range(operator.delay_ticks + 2 * operator.plan_every):
+        operator.perceive(0.01 * k, T_tcp, cube_pose(), 0.085)
+        operator.plan(command, device)
+    stroke = operator.wanted_handle_twist[:3]
+    assert np.linalg.norm(stroke) > 0.0 and not operator.clutched
+    device.reset(position=1.05 * operator.comfort_radius * stroke / np.linalg.norm(stroke))
+    operator.perceive(1.0, T_tcp, cube_pose(), 0.085)
+    for _ in range(operator.plan_every):
+        operator.plan(command, device)
+    assert operator.clutched and operator.clutch_count == 1
+    pushed = dataclasses.replace(command, master_force=np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    held = operator.hold_device(device, pushed, 1.0, 10, 1e-3)
+    np.testing.assert_array_equal(held.f_m_mean, np.zeros(6))
+    assert not np.any(device.locked_axes)
+
+
+def test_a_command_without_its_interface_map_is_refused_in_one_line() -> None:
+    operator, command, device = still_operator("T")
+    bare = dataclasses.replace(command, interface=None)
+    for k in range(operator.delay_ticks + 1):
+        operator.perceive(0.01 * k, tcp_down(CUBE + [0.0, 0.0, 0.3]), cube_pose(), 0.085)
+    with pytest.raises(hsc.InvalidConfiguration, match="no interface map"):
+        for _ in range(operator.plan_every):
+            operator.plan(bare, device)
+
+
+def test_bad_inputs() -> None:
+    with pytest.raises(hsc.InvalidParameter, match="SubjectProfile"):
+        SimulatedOperator("subject 0", "T")  # type: ignore[arg-type]
+    with pytest.raises(hsc.InvalidParameter, match="line_of_sight"):
+        SimulatedOperator(sample_subject(0, 0), "T", line_of_sight=np.array([0.0, 0.0, 1.0]))
+    with pytest.raises(hsc.InvalidParameter, match="control_dt"):
+        SimulatedOperator(sample_subject(0, 0), "T", control_dt=0.0)
+    with pytest.raises(hsc.InvalidParameter, match="rotation matrix"):
+        SimulatedOperator(sample_subject(0, 0), "T", R_world_master=2.0 * np.eye(3))
+    assert math.isfinite(SimulatedOperator(sample_subject(0, 0), "T").comfort_radius)
