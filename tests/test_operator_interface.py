@@ -5,6 +5,7 @@ operator's least-squares handle twist, sent to the real controller, moves the gr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -68,12 +69,19 @@ def test_published_map_is_the_laws_response_to_the_master_twist(system: hsc.Dual
 
 
 def test_map_at_the_controllers_own_pose_is_the_applied_map(system: hsc.DualArmSystem) -> None:
-    for mode in (Mode.TELEOP, Mode.NEAR):
-        condition, q_a, q_b, p_object = _scene(system, mode)
-        published = _step(system, condition, q_a, q_b, p_object, U_M).interface
-        assert published is not None
-        G = published.at(system.arm_a.tool_pose(q_a), p_object, None)
+    """Evaluated at the controller's pose, the rule gives the applied map back, also with the orbit
+    directions of eq 12 scaled within orbit_distance (here 15 cm, the gripper 8 cm away)."""
+    orbiting = hsc.paper_system(dataclasses.replace(
+        system.params, control=dataclasses.replace(system.params.control, orbit_distance=0.15)))
+    for scene, mode in ((system, Mode.TELEOP), (system, Mode.NEAR), (orbiting, Mode.NEAR)):
+        condition, q_a, q_b, p_object = _scene(scene, mode)
+        command = _step(scene, condition, q_a, q_b, p_object, U_M)
+        published = command.interface
+        assert published is not None and published.orbit_distance == scene.params.control.orbit_distance
+        G = published.at(scene.arm_a.tool_pose(q_a), p_object, None)
         np.testing.assert_allclose(G, published.matrix, atol=1e-12)
+        rest = _step(scene, condition, q_a, q_b, p_object, np.zeros(6))
+        np.testing.assert_allclose(G @ U_M, _gripper_twist(scene, q_a, command, rest), atol=1e-9)
 
 
 def test_near_map_falls_back_to_translation_when_too_close_or_held(system: hsc.DualArmSystem) -> None:
@@ -150,6 +158,10 @@ def test_inversion_uses_the_believed_view_and_follows_the_published_gain() -> No
         np.testing.assert_allclose(G, k_A * twist_rotation(R_believed), atol=1e-15)
         assert M is not None
         np.testing.assert_allclose(M, least_squares_map(G), atol=1e-15)
+    gains = ControlParams(k_A=1.0, k_A1=2.5, k_A2=3.0)
+    assert [interface_map(m, gains).gain for m in (Mode.TELEOP, Mode.FAR, Mode.NEAR)] == [1.0, 2.5, 3.0]
+    assert interface_map(Mode.NEAR, gains, translation_only=True).gain == 3.0  # the fallback k_A2 S T
+    assert not interface_map(Mode.FAR, gains, translation_only=True).translation_only  # a NEAR-only flag
     far = interface_map(Mode.FAR, ControlParams())
     np.testing.assert_allclose(inversion.maps(far, T_tcp, p_object)[0],
                                ControlParams().k_A1 * S_TRANSLATION @ twist_rotation(R_believed), atol=1e-15)

@@ -78,8 +78,9 @@ def test_operator_yields_to_the_cue_in_transit_only() -> None:
 
 def test_operator_clutches_at_the_edge_and_the_loop_gets_no_cue() -> None:
     """Handle beyond the comfort radius with the wanted stroke pointing further out: the operator
-    clutches; while clutched hold_device renders no cue and no locks."""
-    operator, command, device = still_operator("T", depth_bias=0.0)
+    clutches; while clutched hold_device renders no cue and no locks (the far phase locks rotations)."""
+    operator, command, device = still_operator("S", depth_bias=0.0)
+    assert command.mode is hsc.Mode.FAR and np.any(command.locked_axes)
     T_tcp = tcp_down(CUBE + [0.0, -0.3, 0.25])  # far from the goal: a long stroke
     for k in range(operator.delay_ticks + 2 * operator.plan_every):
         operator.perceive(0.01 * k, T_tcp, cube_pose(), 0.085)
