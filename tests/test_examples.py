@@ -55,3 +55,12 @@ def test_small_study_runs_and_is_analysed(tmp_path: Path) -> None:
     out = tmp_path / "study"
     assert _load("03_small_study.py").main(2, str(out)) == 0
     assert (out / "report.md").exists() and (out / "stats.json").exists()
+
+
+def test_tune_pareto_draws_its_front(tmp_path: Path) -> None:
+    pytest.importorskip("optuna")
+    out = tmp_path / "tune"
+    result = _load("05_tune_pareto.py").main(str(out), points=2, subjects=(0,), timeout=15.0)
+    assert result["complete"] == 2 and result["front"]
+    assert all(Path(f).stat().st_size > 0 for f in result["figure"])
+    assert all((out / "pareto" / f"point-{n}.toml").is_file() for n in result["front"])
