@@ -23,6 +23,7 @@ from hsc.extras import install_hint, missing_modules
 from hsc.sphere_fit import LinkCoverage, coverage
 from hsc.spheres import SphereModel, spheres_from_urdf
 from hsc.urdf_model import UrdfModel
+from hsc.validation import rigid_transform
 
 log = logging.getLogger(__name__)
 COVERAGE_TOLERANCE = 0.005  # [m] a link with a sampled surface point further outside its spheres is warned about
@@ -133,7 +134,7 @@ class Arm:
         _check_serial(model, str(path))
         if base_pose is None:
             base_pose = np.eye(4)
-        base_pose = check_rigid_transform(base_pose, "base_pose")
+        base_pose = rigid_transform(base_pose, "base_pose")
         _place_base(model, base_pose)
         if spheres is None:
             sphere_model = _generated(urdf, sphere_spacing, default_link_radius, sphere_resolution)
@@ -289,17 +290,6 @@ def check_coverage(urdf: UrdfModel, spheres: SphereModel, tolerance: float = COV
                         "up to %.1f mm (tolerance %.1f mm)", name or urdf.name, link, 100 * c.outside_share,
                         1000 * c.worst_outside, 1000 * tolerance)
     return report
-
-
-def check_rigid_transform(T: object, what: str) -> np.ndarray:
-    """``T`` as a float 4x4 rigid transform, or InvalidConfiguration naming ``what``."""
-    T = np.asarray(T, dtype=float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise InvalidConfiguration(f"{what} must be a finite 4x4 matrix, got shape {T.shape}")
-    R = T[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0 or not np.allclose(T[3], [0, 0, 0, 1]):
-        raise InvalidConfiguration(f"{what} must be a rigid transform (orthonormal rotation, last row 0 0 0 1)")
-    return T
 
 
 def _reduce_to_tool_chain(model: pin.Model, tool_frame: str, locked: dict[str, float], where: str) -> pin.Model:

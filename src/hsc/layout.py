@@ -19,6 +19,7 @@ from hsc.environment import Box, Environment, Obstacle, Plane
 from hsc.errors import LayoutError
 from hsc.robots import ROBOTS_DIR
 from hsc.toml_io import read_toml
+from hsc.validation import finite_vector
 
 PAPER_LAYOUT = Path(__file__).resolve().parent / "data" / "paper_scene.toml"
 
@@ -120,13 +121,7 @@ def _vector(data: dict[str, Any], key: str, n: int, where: str, default: list[fl
     value = data.get(key, default)
     if value is None:
         raise LayoutError(f"{where}: missing {key} (list of {n} numbers)")
-    try:
-        arr = np.array([float(v) for v in value])
-    except (TypeError, ValueError) as exc:
-        raise LayoutError(f"{where}.{key}: expected {n} numbers, got {value!r}") from exc
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-        raise LayoutError(f"{where}.{key}: expected {n} finite numbers, got {value!r}")
-    return arr
+    return finite_vector(value, n, f"{where}.{key}", LayoutError)
 
 
 def _string(data: dict[str, Any], key: str, where: str, required: bool = True) -> str | None:

@@ -44,6 +44,7 @@ from hsc.control.controller import Command, Observation, SharedController
 from hsc.devices.base import DeviceSample, HapticDevice, JointSample, ObjectSample, ObjectSource, Robot
 from hsc.errors import DeviceLost, InvalidParameter
 from hsc.tank import EnergyTank
+from hsc.validation import require_positive
 
 __all__ = ["ClosedLoop", "LoopConfig", "LoopReport", "RobotLost", "TickLog", "TickRecord"]
 
@@ -55,12 +56,6 @@ _NO_LOCKS.setflags(write=False)
 
 class RobotLost(DeviceLost):
     """A robot's joint states are older than the loop's timeout: the loop stopped both arms."""
-
-
-def _positive(name: str, value: object) -> float:
-    if not (isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
-        raise InvalidParameter(f"LoopConfig.{name} must be a finite number > 0, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -80,9 +75,9 @@ class LoopConfig:
     stop_b_without_device: bool = False
 
     def __post_init__(self) -> None:
-        _positive("control_hz", self.control_hz)
-        _positive("device_timeout", self.device_timeout)
-        _positive("robot_timeout", self.robot_timeout)
+        require_positive("LoopConfig", "control_hz", self.control_hz)
+        require_positive("LoopConfig", "device_timeout", self.device_timeout)
+        require_positive("LoopConfig", "robot_timeout", self.robot_timeout)
 
     @property
     def period(self) -> float:

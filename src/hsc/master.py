@@ -47,7 +47,7 @@ import numpy as np
 
 from hsc import _master_kernels as _mk
 from hsc.errors import InvalidConfiguration, InvalidParameter
-from hsc.params import require_positive, require_range
+from hsc.validation import require_positive, require_range
 
 MAX_SUBSTEPS = 10_000  # per call of MasterDevice.step
 MAX_STATE = 1.0e6  # [m, m/s, rad/s] a step that would exceed this raises (divergence guard)

@@ -8,7 +8,6 @@ and the reasoning behind them are in docs/parameters.md.
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -16,33 +15,13 @@ from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 from hsc.errors import InvalidParameter
 from hsc.toml_io import read_toml
+from hsc.validation import is_real, require_range, show
+from hsc.validation import require_positive as require_positive  # still importable here (older imports)
 
 if TYPE_CHECKING:
     from hsc.master import DeviceProfile
 
 T = TypeVar("T")
-
-
-def _show(value: object) -> str:
-    """repr for a message, a huge integer or a long text shortened so the message stays one line."""
-    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**30:
-        return f"a {len(str(abs(value)))}-digit integer"
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _is_number(value: object) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
-
-
-def require_positive(owner: str, name: str, value: float) -> None:
-    if not (_is_number(value) and value > 0 and value < math.inf):
-        raise InvalidParameter(f"{owner}.{name} must be a finite number > 0, got {_show(value)}")
-
-
-def require_range(owner: str, name: str, value: float, lo: float, hi: float) -> None:
-    if not (_is_number(value) and lo <= value <= hi):
-        raise InvalidParameter(f"{owner}.{name} must be in [{lo:g}, {hi:g}], got {_show(value)}")
 
 
 @dataclass(frozen=True)
@@ -65,12 +44,12 @@ class Range:
     def check(self, owner: str, name: str, value: object) -> None:
         """Raise InvalidParameter naming ``owner.name`` and the range unless ``value`` is in it."""
         kind = "an integer" if self.integer else "a number"
-        ok_type = isinstance(value, int) and not isinstance(value, bool) if self.integer else _is_number(value)
+        ok_type = isinstance(value, int) and not isinstance(value, bool) if self.integer else is_real(value)
         if not ok_type:
-            raise InvalidParameter(f"{owner}.{name} must be {kind} in {self}, got {_show(value)}")
+            raise InvalidParameter(f"{owner}.{name} must be {kind} in {self}, got {show(value)}")
         # ints compare exactly (math.isfinite would overflow on a 400-digit one); NaN fails both comparisons
         if not (self.lo <= value <= self.hi) or (isinstance(value, float) and not math.isfinite(value)):  # type: ignore[operator]
-            raise InvalidParameter(f"{owner}.{name} must be in {self}, got {_show(value)}")
+            raise InvalidParameter(f"{owner}.{name} must be in {self}, got {show(value)}")
 
 
 def check_ranges(obj: Any) -> None:
@@ -80,7 +59,7 @@ def check_ranges(obj: Any) -> None:
     for f in fields(obj):
         value = getattr(obj, f.name)
         if f.type == "bool" and not isinstance(value, bool):
-            raise InvalidParameter(f"{owner}.{f.name} must be true or false, got {_show(value)}")
+            raise InvalidParameter(f"{owner}.{f.name} must be true or false, got {show(value)}")
         table = globals().get(f.type) if isinstance(f.type, str) and f.type.endswith("Params") else None
         if table is not None and not isinstance(value, table):
             raise InvalidParameter(f"{owner}.{f.name} must be a {f.type}, got {value!r}")
@@ -394,19 +373,19 @@ def build_dataclass(cls: type[T], data: dict[str, Any], where: str) -> T:
             values[name] = build_dataclass(type(current), value, f"{where}.{name}")
         elif isinstance(current, bool):
             if not isinstance(value, bool):
-                raise InvalidParameter(f"{where}.{name} must be true or false, got {_show(value)}")
+                raise InvalidParameter(f"{where}.{name} must be true or false, got {show(value)}")
             values[name] = value
         elif isinstance(current, int | float):
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise InvalidParameter(f"{where}.{name} must be a number, got {_show(value)}")
+                raise InvalidParameter(f"{where}.{name} must be a number, got {show(value)}")
             values[name] = _as_float(value, f"{where}.{name}") if isinstance(current, float) else value
         elif isinstance(current, tuple):
             if not isinstance(value, list | tuple) or not all(isinstance(v, int | float) for v in value):
-                raise InvalidParameter(f"{where}.{name} must be a list of numbers, got {_show(value)}")
+                raise InvalidParameter(f"{where}.{name} must be a list of numbers, got {show(value)}")
             values[name] = tuple(_as_float(v, f"{where}.{name}") for v in value)
         elif isinstance(current, str):
             if not isinstance(value, str):
-                raise InvalidParameter(f"{where}.{name} must be a string, got {_show(value)}")
+                raise InvalidParameter(f"{where}.{name} must be a string, got {show(value)}")
             values[name] = value
         else:
             values[name] = value
@@ -417,7 +396,7 @@ def _as_float(value: int | float, where: str) -> float:
     try:
         return float(value)
     except OverflowError:  # an integer beyond float range (e.g. 400 digits in a file)
-        raise InvalidParameter(f"{where} is out of range: got {_show(value)}") from None
+        raise InvalidParameter(f"{where} is out of range: got {show(value)}") from None
 
 
 def dict_to_toml(data: dict[str, Any], prefix: str = "") -> str:

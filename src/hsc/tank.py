@@ -61,6 +61,7 @@ import numpy as np
 from numba import njit
 
 from hsc.errors import InvalidConfiguration, InvalidParameter
+from hsc.validation import finite_vector
 
 __all__ = ["EnergyTank", "TankParams"]
 
@@ -211,13 +212,6 @@ def render_sample(ts, tp, f_cmd, u, dt, damping, f_out):
 
 
 # --------------------------------------------------------------------------- the class
-def _six(value: object, what: str) -> np.ndarray:
-    array = np.asarray(value, dtype=float)
-    if array.shape != (6,) or not math.isfinite(float(array.sum())):
-        raise InvalidConfiguration(f"{what} must be a finite (6,) vector, got {value!r}")
-    return np.ascontiguousarray(array)
-
-
 class EnergyTank:
     """Energy tank on one haptic cue (module docstring; docs/passivity.md).
 
@@ -238,7 +232,7 @@ class EnergyTank:
         self.params = params or TankParams()
         if not isinstance(self.params, TankParams):
             raise InvalidParameter(f"params must be TankParams, got {type(params).__name__}")
-        B = np.zeros(6) if damping is None else _six(damping, "damping")
+        B = np.zeros(6) if damping is None else finite_vector(damping, 6, "damping")
         if np.any(B < 0.0):
             raise InvalidParameter(f"damping must be >= 0, got {B}")
         self._B = B
@@ -255,8 +249,8 @@ class EnergyTank:
         Raises:
             InvalidConfiguration: non-finite or ill-shaped inputs, dt not > 0.
         """
-        f = _six(f_cmd, "f_cmd")
-        u = _six(u_m, "u_m")
+        f = finite_vector(f_cmd, 6, "f_cmd")
+        u = finite_vector(u_m, 6, "u_m")
         if isinstance(dt, bool) or not isinstance(dt, int | float) or not (math.isfinite(dt) and dt > 0.0):
             raise InvalidConfiguration(f"dt must be a finite number > 0 [s], got {dt!r}")
         out = np.empty(6)

@@ -24,13 +24,14 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
 
 from hsc import _vision_kernels
 from hsc.errors import InvalidConfiguration, InvalidParameter
-from hsc.params import require_positive
+from hsc.validation import finite_number, finite_vector, require_positive, rigid_transform
 
 MIN_DEPTH = 1.0e-6  # [m] smallest |Z| with a defined projection / interaction matrix
 
@@ -124,45 +125,14 @@ class ProjectedPoint(NamedTuple):
     status: FeatureStatus
 
 
-def _as_pose(T: np.ndarray, what: str) -> np.ndarray:
-    try:
-        T = np.asarray(T, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidConfiguration(f"{what} must be a 4x4 numeric matrix: {exc}") from exc
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise InvalidConfiguration(f"{what} must be a finite 4x4 matrix, got shape {T.shape}")
-    R = T[:3, :3]
-    if (not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0
-            or not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0])):
-        raise InvalidConfiguration(f"{what} must be a rigid transform "
-                                   "(orthonormal rotation, last row 0 0 0 1)")
-    return T
-
-
-def _as_point(p: np.ndarray, what: str) -> np.ndarray:
-    try:
-        p = np.asarray(p, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidConfiguration(f"{what} must be 3 numbers: {exc}") from exc
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise InvalidConfiguration(f"{what} must be 3 finite numbers, got {p!r}")
-    return p
-
-
-def _as_finite(value: float, what: str) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InvalidConfiguration(f"{what} must be a number, got {value!r}") from exc
-    if not math.isfinite(value):
-        raise InvalidConfiguration(f"{what} must be finite, got {value!r}")
-    return value
+# image and camera coordinates are state: refused as InvalidConfiguration
+_coordinate = partial(finite_number, error=InvalidConfiguration)
 
 
 def world_to_camera(T_world_camera: np.ndarray, p_world: np.ndarray) -> np.ndarray:
     """A world point (3,) [m] expressed in the camera's optical frame (3,) [m]."""
-    T = _as_pose(T_world_camera, "T_world_camera")
-    p = _as_point(p_world, "p_world")
+    T = rigid_transform(T_world_camera, "T_world_camera")
+    p = finite_vector(p_world, 3, "p_world")
     R_world_camera, t_world_camera = T[:3, :3], T[:3, 3]
     return R_world_camera.T @ (p - t_world_camera)
 
@@ -174,7 +144,7 @@ def in_field_of_view(x: float, y: float, intrinsics: CameraIntrinsics,
             and 2 * margin_px < min(intrinsics.width, intrinsics.height)):
         raise InvalidParameter("margin_px must be in [0, min(width, height) / 2) [px], "
                                f"got {margin_px!r}")
-    return _in_view(_as_finite(x, "x"), _as_finite(y, "y"), intrinsics, margin_px)
+    return _in_view(_coordinate(x, "x"), _coordinate(y, "y"), intrinsics, margin_px)
 
 
 def _in_view(x: float, y: float, intrinsics: CameraIntrinsics, margin_px: float) -> bool:
@@ -194,7 +164,7 @@ def _status_of_depth(Z: float) -> FeatureStatus:
 def project_camera_point(p_camera: np.ndarray,
                          intrinsics: CameraIntrinsics | None = None) -> ProjectedPoint:
     """Project a point given in the optical frame (3,) [m]; see :func:`project_point`."""
-    X, Y, Z = _as_point(p_camera, "p_camera").tolist()
+    X, Y, Z = finite_vector(p_camera, 3, "p_camera").tolist()
     return _project(X, Y, Z, intrinsics)
 
 
@@ -228,7 +198,7 @@ def project_point(T_world_camera: np.ndarray, p_world: np.ndarray,
 
 def back_project(x: float, y: float, Z: float) -> np.ndarray:
     """The optical-frame point (3,) [m] with normalised coordinates ``(x, y)`` at depth Z [m]."""
-    x, y, Z = _as_finite(x, "x"), _as_finite(y, "y"), _as_finite(Z, "Z")
+    x, y, Z = _coordinate(x, "x"), _coordinate(y, "y"), _coordinate(Z, "Z")
     return np.array([x * Z, y * Z, Z])
 
 
@@ -240,7 +210,7 @@ def point_interaction_matrix(x: float, y: float, Z: float) -> np.ndarray:
     Raises:
         InvalidConfiguration: non-finite input, ``Z <= 0`` or ``|Z| < 1e-6`` [m].
     """
-    x, y, Z = _as_finite(x, "x"), _as_finite(y, "y"), _as_finite(Z, "Z")
+    x, y, Z = _coordinate(x, "x"), _coordinate(y, "y"), _coordinate(Z, "Z")
     if Z <= 0.0 or abs(Z) < MIN_DEPTH:
         raise InvalidConfiguration(f"interaction matrix needs depth Z >= {MIN_DEPTH} m, got {Z!r}")
     # [[-1/Z, 0, x/Z, x y, -(1 + x^2), y], [0, -1/Z, y/Z, 1 + y^2, -x y, -x]]; compiled, as the
@@ -265,7 +235,7 @@ class Feature:
     def from_measurement(x: float, y: float, Z: float,
                          intrinsics: CameraIntrinsics | None = None) -> Feature:
         """A measured feature; raises InvalidConfiguration for non-finite input or Z < 1e-6 m."""
-        x, y, Z = _as_finite(x, "x"), _as_finite(y, "y"), _as_finite(Z, "Z")
+        x, y, Z = _coordinate(x, "x"), _coordinate(y, "y"), _coordinate(Z, "Z")
         if Z < MIN_DEPTH:
             raise InvalidConfiguration(f"measured depth Z must be >= {MIN_DEPTH} m, got {Z!r}")
         status = FeatureStatus.OK
@@ -276,7 +246,7 @@ class Feature:
     @staticmethod
     def from_pixel(u: float, v: float, Z: float, intrinsics: CameraIntrinsics) -> Feature:
         """A measured feature from pixel coordinates [px] and a depth [m]."""
-        x, y = intrinsics.pixel_to_normalised(_as_finite(u, "u"), _as_finite(v, "v"))
+        x, y = intrinsics.pixel_to_normalised(_coordinate(u, "u"), _coordinate(v, "v"))
         return Feature.from_measurement(x, y, Z, intrinsics)
 
     @property

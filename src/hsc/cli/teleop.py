@@ -47,10 +47,10 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from hsc.conditions import Condition
-    from hsc.params import require_positive
     from hsc.sim.config import SimRates
     from hsc.teleop.access import LOOPBACK_HOSTS
     from hsc.teleop.session import TeleopConfig, TeleopSession
+    from hsc.validation import require_positive
 
     Condition.parse(args.condition)  # a bad name fails before anything is built
     if args.duration is not None:

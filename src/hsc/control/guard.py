@@ -24,6 +24,7 @@ import numbers
 import numpy as np
 
 from hsc.errors import InvalidConfiguration
+from hsc.validation import finite_vector
 
 __all__ = ["INPUT_BOUND", "all_finite", "bounded_vector", "check_feature", "guard_outputs"]
 
@@ -32,16 +33,7 @@ INPUT_BOUND = 1e6  # [unit of the input] largest |entry| accepted (module docstr
 
 def bounded_vector(value: object, n: int, what: str) -> np.ndarray:
     """``value`` as a contiguous float (n,) array with every |entry| <= INPUT_BOUND, else InvalidConfiguration."""
-    try:
-        v = np.ascontiguousarray(value, dtype=float)  # contiguous: one compiled signature per kernel
-    except (TypeError, ValueError) as exc:
-        raise InvalidConfiguration(f"{what} must be {n} numbers, got {value!r}") from exc
-    if v.shape != (n,):
-        raise InvalidConfiguration(f"{what} must be {n} finite numbers, got {value!r}")
-    entries = v.tolist()  # a Python max over a few floats costs less than the ndarray reductions
-    if not math.isfinite(sum(entries)) or max(map(abs, entries)) > INPUT_BOUND:
-        raise InvalidConfiguration(f"{what} must be {n} finite numbers of magnitude <= {INPUT_BOUND:g}, got {value!r}")
-    return v
+    return finite_vector(value, n, what, bound=INPUT_BOUND)  # a new contiguous array: one kernel signature
 
 
 def check_feature(x: float, y: float, Z: float, what: str = "observation.feature_b") -> None:

@@ -62,6 +62,7 @@ from hsc.control._limits_kernel import (
     rate_limit_step,
 )
 from hsc.errors import InvalidConfiguration, InvalidParameter
+from hsc.validation import finite_vector
 
 LIMIT_MARGIN = 0.005  # [rad] the braking curve ends this far inside the joint range
 
@@ -73,13 +74,6 @@ class LimitResult:
     jerk_limited: bool  # r < 1: the change of acceleration was scaled
     speed_scaled: bool  # the speed limits overrode the acceleration limits this tick (should not happen)
     position_braked: bool = False  # the wanted velocity of a joint was capped before its position limit
-
-
-def _limit_vector(values: object, n: int, what: str) -> np.ndarray:
-    v = np.asarray(values, dtype=float)
-    if v.shape != (n,) or not np.all(np.isfinite(v)) or np.any(v <= 0.0):
-        raise InvalidParameter(f"{what} must be {n} finite numbers > 0 (one per joint), got {values!r}")
-    return v
 
 
 class JointRateLimiter:
@@ -101,8 +95,9 @@ class JointRateLimiter:
             raise InvalidParameter(f"control period must be a finite number > 0 [s], got {period!r}")
         self.qdot_max = np.asarray(qdot_max, dtype=float)
         n = self.qdot_max.shape[0]
-        self.acceleration_max = _limit_vector(acceleration_max, n, "acceleration limits")
-        self.jerk_max = _limit_vector(jerk_max, n, "jerk limits")
+        self.acceleration_max = finite_vector(acceleration_max, n, "acceleration limits (one per joint)",
+                                             InvalidParameter, positive=True)
+        self.jerk_max = finite_vector(jerk_max, n, "jerk limits (one per joint)", InvalidParameter, positive=True)
         self.period = float(period)
         self.q_min = self.q_max = None
         if (q_min is None) != (q_max is None):

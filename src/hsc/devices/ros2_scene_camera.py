@@ -25,13 +25,13 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from hsc.arm import check_rigid_transform
 from hsc.devices.base import ObjectSample
 from hsc.devices.ros2_camera import Ros2Camera
 from hsc.errors import DeviceLost
 from hsc.perception.calibration import CameraCalibration
 from hsc.perception.detectors import Detector
 from hsc.ros2.node import RosNode, qos_state
+from hsc.validation import rigid_transform
 
 __all__ = ["Ros2SceneCamera"]
 
@@ -48,7 +48,7 @@ class Ros2SceneCamera(Ros2Camera):
                  perceived_topic: str | None = "/hsc/perceived/object_a",
                  held_topic: str | None = "/hsc/object_held", open_timeout: float = 5.0,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        T = check_rigid_transform(T_world_camera, "scene camera: T_world_camera")
+        T = rigid_transform(T_world_camera, "scene camera: T_world_camera")
         self.T_world_camera = T
         super().__init__(detector, None, node=node, calibration=calibration,  # type: ignore[arg-type]
                          camera_pose=lambda: T, image_topic=image_topic, info_topic=info_topic,

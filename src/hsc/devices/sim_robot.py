@@ -14,9 +14,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from hsc.devices._validate import finite_array
 from hsc.devices.base import JointSample, ObjectSample
 from hsc.sim.plant import Plant, PlantState
+from hsc.validation import finite_vector
 
 __all__ = ["PlantArm", "PlantHub", "PlantObjects"]
 
@@ -79,7 +79,7 @@ class PlantArm:
         return JointSample(self.hub.stamp, s.q_b, s.qdot_b)
 
     def write_velocity(self, qdot: np.ndarray) -> None:
-        self.hub.qdot[self.which] = finite_array(qdot, self._n, f"joint velocity command of arm {self.which.upper()}")
+        self.hub.qdot[self.which] = finite_vector(qdot, self._n, f"joint velocity command of arm {self.which.upper()}")
 
     def write_gripper(self, closed: bool) -> None:
         if self.which == "a":  # only arm A carries a gripper in the paper's cell

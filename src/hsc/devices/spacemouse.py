@@ -50,7 +50,7 @@ import numpy as np
 from hsc.devices.base import DeviceSample
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
 from hsc.master import DEFAULT_DEVICE, DeviceProfile, device_profile, finite_vector
-from hsc.params import require_positive, require_range
+from hsc.validation import require_positive, require_range
 
 __all__ = ["R_M_HID", "SpaceMouseDevice", "axes_to_twist", "hid_axes_to_master", "normalised_axes"]
 

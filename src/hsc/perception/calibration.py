@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from hsc.errors import InvalidParameter
+from hsc.validation import finite_number
 from hsc.vision import CameraIntrinsics
 
 __all__ = ["DISTORTION_MODELS", "CameraCalibration", "load_camera_info", "pose_from_xyz_rpy"]
@@ -41,12 +42,6 @@ __all__ = ["DISTORTION_MODELS", "CameraCalibration", "load_camera_info", "pose_f
 # number of coefficients each model takes (ROS may send plumb_bob with 5 and rational with 8)
 DISTORTION_MODELS = {"plumb_bob": 5, "rational_polynomial": 8}
 _UNDISTORT_ITERATIONS = 20
-
-
-def _finite(owner: str, name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise InvalidParameter(f"{owner}: {name} must be a finite number, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -79,17 +74,17 @@ class CameraCalibration:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise InvalidParameter(f"{owner}: {name} must be an integer >= 1 [px], got {value!r}")
         for name in ("fx", "fy"):
-            if _finite(owner, name, getattr(self, name)) <= 0.0:
+            if finite_number(getattr(self, name), f"{owner}: {name}") <= 0.0:
                 raise InvalidParameter(f"{owner}: {name} must be > 0 [px], got {getattr(self, name)!r}")
         for name, size in (("cx", self.width), ("cy", self.height)):
-            if not -0.5 <= _finite(owner, name, getattr(self, name)) <= size - 0.5:
+            if not -0.5 <= finite_number(getattr(self, name), f"{owner}: {name}") <= size - 0.5:
                 raise InvalidParameter(f"{owner}: {name} must be in [-0.5, {size - 0.5}] [px], "
                                        f"got {getattr(self, name)!r}")
         if self.distortion_model not in DISTORTION_MODELS:
             raise InvalidParameter(f"{owner}: distortion model {self.distortion_model!r} is not supported "
                                    f"(supported: {', '.join(DISTORTION_MODELS)})")
         n = DISTORTION_MODELS[self.distortion_model]
-        coefficients = [_finite(owner, f"distortion[{i}]", c) for i, c in enumerate(self.distortion)]
+        coefficients = [finite_number(c, f"{owner}: distortion[{i}]") for i, c in enumerate(self.distortion)]
         if len(coefficients) > n:
             if any(c != 0.0 for c in coefficients[n:]):
                 raise InvalidParameter(f"{owner}: {self.distortion_model} takes {n} coefficients, got "
@@ -262,7 +257,7 @@ def _matrix(entry: Any, rows: int, cols: int | None, source: str, key: str) -> l
         raise InvalidParameter(f"{source}: {key} must have {rows * cols} entries, got {len(values)}")
     out = []
     for i, v in enumerate(values):
-        out.append(_finite(source, f"{key}[{i}]", v))
+        out.append(finite_number(v, f"{source}: {key}[{i}]"))
     return out
 
 
@@ -289,7 +284,7 @@ def pose_from_xyz_rpy(xyz: Any, rpy: Any, what: str = "pose") -> np.ndarray:
     for name, vec in (("xyz", xyz), ("rpy", rpy)):
         if not isinstance(vec, list | tuple) or len(vec) != 3:
             raise InvalidParameter(f"{what}: {name} must be 3 numbers, got {vec!r}")
-        values.append([_finite(what, name, v) for v in vec])
+        values.append([finite_number(v, f"{what}: {name}") for v in vec])
     (x, y, z), (roll, pitch, yaw) = values
     cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), \
         math.sin(yaw)

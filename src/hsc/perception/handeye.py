@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from hsc.arm import Arm, check_rigid_transform
+from hsc.arm import Arm
 from hsc.errors import InvalidParameter
+from hsc.validation import rigid_transform
 
 __all__ = ["CameraMount", "model_hand_eye"]
 
@@ -34,7 +35,7 @@ class CameraMount:
     def __init__(self, arm: Arm, T_flange_camera: object | None = None) -> None:
         self.arm = arm
         self.T_flange_camera = model_hand_eye(arm) if T_flange_camera is None \
-            else check_rigid_transform(T_flange_camera, "T_flange_camera")
+            else rigid_transform(T_flange_camera, "T_flange_camera")
         if arm.flange_frame is None:
             raise InvalidParameter(f"arm {arm.name!r} has no flange frame")
         self._flange = arm.flange_frame

@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass
 
 from hsc.errors import InvalidParameter
-from hsc.params import require_positive
+from hsc.validation import require_positive
 
 
 @dataclass(frozen=True)

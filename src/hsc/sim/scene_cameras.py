@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from hsc.errors import LayoutError
+from hsc.validation import finite_vector
 
 __all__ = ["SceneCamera", "add_scene_cameras", "scene_cameras"]
 
@@ -58,13 +59,6 @@ class SceneCamera:
         return math.degrees(2.0 * math.atan(0.5 * self.height / f))
 
 
-def _vec(value: Any, where: str) -> np.ndarray:
-    v = np.asarray(value, dtype=float) if isinstance(value, list | tuple) else np.zeros(0)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise LayoutError(f"{where} must be 3 finite numbers [m], got {value!r}")
-    return v
-
-
 def scene_cameras(raw: dict[str, Any]) -> dict[str, SceneCamera]:
     """The fixed cameras of a raw layout dict (module docstring); LayoutError when malformed."""
     tables = raw.get("camera", {})
@@ -78,7 +72,8 @@ def scene_cameras(raw: dict[str, Any]) -> dict[str, SceneCamera]:
         unknown = sorted(set(t) - {"position", "look_at", "hfov", "width", "height"})
         if unknown:
             raise LayoutError(f"{where}: unknown key(s) {', '.join(unknown)}")
-        position, look_at = _vec(t.get("position"), f"{where}.position"), _vec(t.get("look_at"), f"{where}.look_at")
+        position = finite_vector(t.get("position"), 3, f"{where}.position [m]", LayoutError)
+        look_at = finite_vector(t.get("look_at"), 3, f"{where}.look_at [m]", LayoutError)
         direction = look_at - position
         if np.linalg.norm(direction) < 1e-6 or np.linalg.norm(direction[:2]) < 1e-6 * np.linalg.norm(direction):
             raise LayoutError(f"{where}: look_at must differ from position and not be straight below or above it")

@@ -14,8 +14,8 @@ import time
 import traceback
 from collections.abc import Callable
 
-from hsc.params import require_positive
 from hsc.teleop.session import Snapshot, TeleopSession
+from hsc.validation import require_positive
 
 __all__ = ["MAX_BEHIND", "ControlLoop"]
 

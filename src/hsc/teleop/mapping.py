@@ -36,7 +36,7 @@ import numpy as np
 
 from hsc.errors import InvalidConfiguration
 from hsc.master import DeviceProfile, MasterDevice, finite_vector, so3_exp, so3_log
-from hsc.params import require_positive, require_range
+from hsc.validation import require_positive, require_range
 
 __all__ = ["HandleMapping", "HandlePose", "quaternion_to_matrix", "displacement_from_pose"]
 

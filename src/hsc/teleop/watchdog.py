@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import threading
 
-from hsc.params import require_positive
+from hsc.validation import require_positive
 
 __all__ = ["Watchdog"]
 
