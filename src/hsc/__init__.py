@@ -7,8 +7,8 @@ IEEE RA-L 2018); equation numbers in docstrings are the paper's.
 from __future__ import annotations
 
 import logging
-from importlib.metadata import PackageNotFoundError, version
 
+from hsc._version import __version__
 from hsc.arm import Arm, ArmKinematics
 from hsc.conditions import ALL_CONDITIONS, Condition
 from hsc.control import Command, ControlStatus, Mode, Observation, SharedController
@@ -23,7 +23,6 @@ from hsc.costs import (
 )
 from hsc.environment import Box, Environment, Plane
 from hsc.errors import HscError, InvalidConfiguration, InvalidParameter, LayoutError, ModelError
-from hsc.extras import DISTRIBUTION
 from hsc.layout import SceneLayout, load_layout
 from hsc.params import (
     CollisionParams,
@@ -40,11 +39,6 @@ from hsc.system import DualArmSystem, paper_system
 
 # the library logs (one logger per module under "hsc"); the CLI installs a handler, a host program may
 logging.getLogger("hsc").addHandler(logging.NullHandler())
-
-try:
-    __version__ = version(DISTRIBUTION)
-except PackageNotFoundError:  # running from a source tree
-    __version__ = "0.0.0+unknown"
 
 __all__ = [
     "ALL_CONDITIONS", "Arm", "ArmKinematics", "Command", "Condition", "ControlParams", "ControlStatus", "Mode",

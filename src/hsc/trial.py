@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-import hsc
+from hsc._version import __version__
 from hsc.conditions import ALL_CONDITIONS, Condition
 from hsc.control.controller import SharedController
 from hsc.devices.base import ObjectSource
@@ -345,7 +345,7 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
         "condition": cond.name,
         "subject": int(subject),
         "seed": int(seed),
-        "version": hsc.__version__,
+        "version": __version__,
         "param_set": param_set if param_set is not None else parameter_set_label(params),
         "param_hash": param_hash(params, system, rates),
         "duration": float(state.t),

@@ -165,11 +165,12 @@ def project_camera_point(p_camera: np.ndarray,
                          intrinsics: CameraIntrinsics | None = None) -> ProjectedPoint:
     """Project a point given in the optical frame (3,) [m]; see :func:`project_point`."""
     X, Y, Z = finite_vector(p_camera, 3, "p_camera").tolist()
-    return _project(X, Y, Z, intrinsics)
+    return project_optical_xyz(X, Y, Z, intrinsics)
 
 
-def _project(X: float, Y: float, Z: float, intrinsics: CameraIntrinsics | None) -> ProjectedPoint:
-    """project_camera_point for finite coordinates [m] (already checked by the caller)."""
+def project_optical_xyz(X: float, Y: float, Z: float, intrinsics: CameraIntrinsics | None) -> ProjectedPoint:
+    """:func:`project_camera_point` of the optical-frame coordinates X, Y, Z [m], which the caller
+    has checked to be finite (the controller's per-tick path, without a second check)."""
     status = _status_of_depth(Z)
     if not status.has_depth:
         return ProjectedPoint(0.0, 0.0, Z, status)

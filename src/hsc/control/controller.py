@@ -34,7 +34,7 @@ from hsc.costs import CostEvaluation
 from hsc.errors import InvalidConfiguration, InvalidParameter
 from hsc.master import DeviceProfile
 from hsc.system import DualArmSystem
-from hsc.vision import CameraIntrinsics, Feature, _project
+from hsc.vision import CameraIntrinsics, Feature, project_optical_xyz
 
 _CONSTRAINT_VIOLATED = ControlStatus.CONSTRAINT_VIOLATED.value
 _FORCE_SATURATED = ControlStatus.FORCE_SATURATED.value
@@ -175,7 +175,7 @@ class SharedController:
             # and the camera-frame point is finite when the target is
             target = _vector(observation.target_b, 3, "observation.target_b")
             X, Y, Z = _kinematic_kernels.to_frame(kin_b.T_world_tool, target).tolist()
-            x, y, Z, feature_status = _project(X, Y, Z, self.intrinsics)
+            x, y, Z, feature_status = project_optical_xyz(X, Y, Z, self.intrinsics)
             feature = Feature(x, y, Z, feature_status)
         else:
             raise InvalidConfiguration("observation needs target_b (a world point) or feature_b (a measurement)")

@@ -21,8 +21,6 @@ from hsc.control.status import ControlStatus, Mode
 from hsc.errors import InvalidParameter
 from hsc.params import ControlParams
 
-E_X = np.array([1.0, 0.0, 0.0])
-E_Y = np.array([0.0, 1.0, 0.0])
 P_DESIRED = np.array([0.0, 0.0, 1.0])  # p_d = Z_G, the approach axis, in G (eq 9)
 MIN_BEARING_DISTANCE = 1e-3  # [m] below this the bearing p is undefined
 

@@ -221,7 +221,7 @@ def import_csv(folder: str | Path, csv_path: str | Path,
                rating_range: tuple[float, float] = RATING_RANGE) -> ImportSummary:
     """Validate ``csv_path`` and add its trials and ratings to the study folder ``folder``
     (created if new; an existing folder must hold imported data). All or nothing."""
-    from hsc import __version__
+    from hsc._version import __version__
 
     folder, csv_path = Path(folder), Path(csv_path)
     rows = read_rows(csv_path, rating_range)

@@ -122,7 +122,7 @@ def study_config(subjects: int, *, seed: int = 0, params: SystemParams | str | P
                  rates: Any = None, trial_fn: str | TrialFn | None = None,
                  seed_scheme: str = "population", max_trials: int = MAX_PLANNED_TRIALS) -> StudyConfig:
     """The :class:`StudyConfig` a study folder is identified by (InvalidParameter beyond ``max_trials``)."""
-    from hsc import __version__
+    from hsc._version import __version__
     from hsc.layout import PAPER_LAYOUT
 
     if params is None or isinstance(params, str | Path):  # a set's name or a file; None: the set "study"
