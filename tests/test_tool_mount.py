@@ -104,7 +104,7 @@ def test_auto_camera_on_the_ur5_as_b_is_the_plants_camera(tmp_path) -> None:
     assert layout.arm_b.camera == "auto"
     system = system_from_layout(layout)
     assert system.arm_b.tool_frame == "camera_optical"
-    scene = build_scene(layout, urdfs=(system.arm_a.urdf, system.arm_b.urdf))
+    scene = build_scene(layout, arms=(system.arm_a, system.arm_b))
     m = scene.model
     cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
     assert mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.cam_bodyid[cam])) == "B/camera_optical"

@@ -327,7 +327,7 @@ def _continuous_as_revolute(urdf: UrdfModel) -> tuple[str, tuple[str, ...]]:
     continuous = tuple(j.name for j in urdf.joints() if j.type == "continuous")
     if not continuous:
         return urdf.text, ()
-    root = ET.fromstring(urdf.text)
+    root = urdf.element_tree()
     for element in root.findall("joint"):
         if element.get("name") in continuous:
             element.set("type", "revolute")

@@ -135,7 +135,7 @@ def init_cell(arm_a: ArmChoice, out: Path, arm_b: ArmChoice | None = None) -> st
     urdf_a = UrdfModel.load(arm_a.urdf)
     fingers = finger_joints(urdf_a, arm_a.tool) if arm_a.tool in urdf_a.links else ()
     gripper = "urdf"
-    model_a: Path | UrdfModel = arm_a.urdf
+    model_a = urdf_a
     tool_a = arm_a.tool
     if arm_a.tool in urdf_a.links and not fingers:  # a bare flange: mount the parallel gripper (hsc.tool_mount)
         gripper = "auto"

@@ -77,7 +77,7 @@ def mounted_urdf(urdf: UrdfModel, tool_frame: str, *, gripper: str = "urdf", cam
     add_camera = camera == "auto" and not has_camera(urdf)
     if not (add_gripper or weld or add_camera):
         return urdf, tool_frame
-    robot = ET.fromstring(urdf.text)
+    robot = urdf.element_tree()
     tool, notes = tool_frame, []
     if weld:
         _weld(robot, {j.name: j for j in weld}, locked_joints or {})
@@ -135,20 +135,22 @@ def _weld(robot: ET.Element, joints: Mapping[str, JointInfo], locked: Mapping[st
 
 
 @lru_cache(maxsize=32)
-def _mounted_cached(path: Path, text_hash: int, tool_frame: str, gripper: str, camera: str,
+def _mounted_cached(path: Path, text: str, tool_frame: str, gripper: str, camera: str,
                     locked: tuple[tuple[str, float], ...]) -> tuple[UrdfModel, str]:
-    return mounted_urdf(UrdfModel.load(path), tool_frame, gripper=gripper, camera=camera, locked_joints=dict(locked))
+    urdf = UrdfModel(text, path.resolve().parent, str(path))
+    return mounted_urdf(urdf, tool_frame, gripper=gripper, camera=camera, locked_joints=dict(locked))
 
 
 def layout_urdf(path: Path, tool_frame: str, gripper: str = "urdf", camera: str = "urdf",
                 locked_joints: Mapping[str, float] | None = None) -> tuple[UrdfModel, str]:
-    """:func:`mounted_urdf` of a layout arm's file, read once per (file content, options)."""
+    """:func:`mounted_urdf` of a layout arm's file: the file read once per call, the model built
+    once per (file content, options)."""
     try:
-        text_hash = hash(Path(path).read_text())
+        text = Path(path).read_text()
     except OSError as exc:
         raise ModelError(f"cannot read URDF {path}: {exc}") from exc
     locked = tuple(sorted((locked_joints or {}).items()))
-    return _mounted_cached(Path(path), text_hash, tool_frame, gripper, camera, locked)
+    return _mounted_cached(Path(path), text, tool_frame, gripper, camera, locked)
 
 
 __all__ = ["CAMERA_OPTIONS", "GRIPPER_OPTIONS", "GRIPPER_TCP", "finger_joints", "has_camera", "layout_urdf",

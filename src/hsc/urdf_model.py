@@ -10,14 +10,18 @@
 * the collision geometry of every link in the link's own frame (:meth:`link_shapes`; meshes as
   vertices and triangles as MuJoCo loaded and scaled them),
 * the child-joint origins of every link (the segment rule of :mod:`hsc.spheres`),
-* the joints with their URDF type, parent and child links and ``<limit>`` values (:meth:`joints`).
+* the joints with their URDF type, parent and child links and ``<limit>`` values (:meth:`joints`),
+* the parsed XML (:meth:`element_tree`, a fresh copy each call) for the modules that derive a new
+  URDF from this one (:mod:`hsc.tool_mount`, the continuous-joint rewrite of :mod:`hsc.arm`).
 
-Pinocchio's model is built from the same text by :mod:`hsc.arm`. Units: metres; poses are 4x4
-transforms ``T_link_geom``.
+The text is parsed here once: the arm (Pinocchio's model, :mod:`hsc.arm`), the sphere generator
+(:mod:`hsc.spheres`, :mod:`hsc.sphere_fit`) and the plant (:mod:`hsc.sim.mjcf`) all take this object
+(``Arm.urdf``), never the file. Units: metres; poses are 4x4 transforms ``T_link_geom``.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import xml.etree.ElementTree as ET
@@ -146,6 +150,7 @@ class UrdfModel:
             raise ModelError(f"malformed URDF {where}: {exc}") from exc
         if root.tag != "robot":
             raise ModelError(f"{where}: root element is <{root.tag}>, expected <robot>")
+        self._root = root
         self.name = root.get("name") or Path(where).stem
         self.links = tuple(str(link.get("name")) for link in root.findall("link"))
         self._joints = tuple(self._joint(j) for j in root.findall("joint"))
@@ -167,6 +172,10 @@ class UrdfModel:
     def joints(self) -> tuple[JointInfo, ...]:
         """The URDF's joints in file order."""
         return self._joints
+
+    def element_tree(self) -> ET.Element:
+        """A fresh copy of the parsed ``<robot>`` element, to edit into a new URDF text."""
+        return copy.deepcopy(self._root)
 
     def chain_to(self, link: str) -> tuple[JointInfo, ...]:
         """Joints from the root link to ``link``, root first."""

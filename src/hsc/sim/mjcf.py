@@ -56,6 +56,7 @@ import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -69,6 +70,9 @@ from hsc.sim.scene_cameras import add_scene_cameras
 from hsc.tool_mount import layout_urdf
 from hsc.urdf_model import JointInfo, UrdfModel
 from hsc.vision import CameraIntrinsics
+
+if TYPE_CHECKING:
+    from hsc.arm import Arm
 
 ARM_PREFIXES = ("A", "B")
 ENV_PREFIX = "env"
@@ -109,17 +113,19 @@ class ArmSpec:
     initial: dict[str, float]  # start values of the gripper joints [rad or m]
 
 
-def arm_spec(layout: ArmLayout, prefix: str, urdf: UrdfModel | None = None) -> ArmSpec:
-    """Read an arm's URDF and split its joints into the tool chain and the gripper joints.
+def arm_spec(layout: ArmLayout, prefix: str, arm: Arm | None = None) -> ArmSpec:
+    """Split an arm's URDF joints into the tool chain and the gripper joints.
 
-    ``urdf``: the already loaded model of the arm (``Arm.urdf``), else the layout's file is read.
-    The layout's ``joint_limits`` replace the URDF's velocity and effort limits."""
-    tool_frame = layout.tool_frame
-    if layout.mounts:  # the gripper or camera of hsc.tool_mount: the URDF text the Arm read too
-        mounted, tool_frame = layout_urdf(layout.urdf, layout.tool_frame, layout.gripper, layout.camera,
-                                          layout.locked_joints)
-        urdf = urdf or mounted
-    urdf = urdf or UrdfModel.load(layout.urdf)
+    ``arm``: the model built from this layout table; the plant then takes its URDF model and tool
+    frame (``Arm.urdf``, ``Arm.tool_frame``: one URDF read for the arm, its spheres and the plant).
+    Without it the layout's file is read. The layout's ``joint_limits`` replace the URDF's
+    velocity and effort limits."""
+    urdf, tool_frame = (arm.urdf, arm.tool_frame) if arm is not None and arm.urdf is not None else (None, "")
+    if urdf is None and layout.mounts:  # the gripper or camera of hsc.tool_mount
+        urdf, tool_frame = layout_urdf(layout.urdf, layout.tool_frame, layout.gripper, layout.camera,
+                                       layout.locked_joints)
+    elif urdf is None:
+        urdf, tool_frame = UrdfModel.load(layout.urdf), layout.tool_frame
     if tool_frame not in urdf.links:
         raise ModelError(f"{layout.urdf}: tool frame {tool_frame!r} must be a link for the MuJoCo scene")
     overrides = getattr(layout, "joint_limits", {}) or {}

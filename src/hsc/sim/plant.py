@@ -136,7 +136,7 @@ class Plant:
         self.arm_b: Arm = system.arm_b
         assert system.layout is not None
         self.scene: Scene = build_scene(system.layout, rates=self.rates, gains=self.gains, intrinsics=intrinsics,
-                                        urdfs=(self.arm_a.urdf, self.arm_b.urdf),
+                                        arms=(self.arm_a, self.arm_b),
                                         grasped=system.layout.grasp_object)
         self.model: mujoco.MjModel = self.scene.model
         self.data: mujoco.MjData = mujoco.MjData(self.model)

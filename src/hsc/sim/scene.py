@@ -10,6 +10,7 @@ second model carries these gains, so the returned XML is the complete plant.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -31,8 +32,10 @@ from hsc.sim.mjcf import (
     arm_spec,
     scene_spec,
 )
-from hsc.urdf_model import UrdfModel
 from hsc.vision import CameraIntrinsics
+
+if TYPE_CHECKING:
+    from hsc.arm import Arm
 
 OWNER_NONE, OWNER_A, OWNER_B = 0, 1, 2
 
@@ -182,18 +185,19 @@ def _set_gains(spec: mujoco.MjSpec, kp: dict[str, float], kv: dict[str, float]) 
 
 def build_scene(layout: SceneLayout, *, rates: SimRates | None = None, gains: ServoGains | None = None,
                 intrinsics: CameraIntrinsics | None = None,
-                urdfs: tuple[UrdfModel | None, UrdfModel | None] = (None, None),
+                arms: tuple[Arm | None, Arm | None] = (None, None),
                 grasped: str = "cube") -> Scene:
     """Generate, compile and index the MuJoCo scene of a layout (two passes, module docstring).
 
-    ``urdfs``: the arms' already loaded URDF models (``Arm.urdf``), else the layout's files are read;
+    ``arms``: the arms built from this layout (their URDF models and tool frames), else the
+    layout's files are read;
     ``grasped``: the layout object arm A grasps."""
     rates = rates or SimRates()
     gains = gains or ServoGains()
     intrinsics = intrinsics or CameraIntrinsics()
     if grasped not in layout.objects:
         raise LayoutError(f"the MuJoCo plant needs the object arm A grasps ({grasped!r}) in the layout")
-    specs = (arm_spec(layout.arm_a, ARM_PREFIXES[0], urdfs[0]), arm_spec(layout.arm_b, ARM_PREFIXES[1], urdfs[1]))
+    specs = (arm_spec(layout.arm_a, ARM_PREFIXES[0], arms[0]), arm_spec(layout.arm_b, ARM_PREFIXES[1], arms[1]))
     spec = scene_spec(layout, specs, rates=rates, gains=gains, intrinsics=intrinsics, grasped=grasped)
     first = _compile(spec)
     inertia = _joint_inertia(first, (_arm_index(first, specs[0]), _arm_index(first, specs[1])))
