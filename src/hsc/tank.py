@@ -61,7 +61,7 @@ import numpy as np
 from numba import njit
 
 from hsc.errors import InvalidConfiguration, InvalidParameter
-from hsc.validation import finite_vector
+from hsc.validation import finite_vector, positive_number, require_nonnegative
 
 __all__ = ["EnergyTank", "TankParams"]
 
@@ -109,10 +109,7 @@ class TankParams:
             if not isinstance(getattr(self, name), bool):
                 raise InvalidParameter(f"TankParams.{name} must be a bool, got {getattr(self, name)!r}")
         for name in ("initial", "capacity", "threshold"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not (
-                    math.isfinite(value) and value >= 0.0):
-                raise InvalidParameter(f"TankParams.{name} must be a finite number >= 0 [J], got {value!r}")
+            require_nonnegative("TankParams", name, getattr(self, name), unit="J")
         if self.capacity <= 0.0:
             raise InvalidParameter(f"TankParams.capacity must be > 0 [J], got {self.capacity!r}")
         if not self.threshold <= self.initial <= self.capacity:
@@ -251,10 +248,9 @@ class EnergyTank:
         """
         f = finite_vector(f_cmd, 6, "f_cmd")
         u = finite_vector(u_m, 6, "u_m")
-        if isinstance(dt, bool) or not isinstance(dt, int | float) or not (math.isfinite(dt) and dt > 0.0):
-            raise InvalidConfiguration(f"dt must be a finite number > 0 [s], got {dt!r}")
+        dt = positive_number(dt, "dt", InvalidConfiguration, unit="s")
         out = np.empty(6)
-        render_sample(self._ts, self._tp, f, u, float(dt), self._B, out)
+        render_sample(self._ts, self._tp, f, u, dt, self._B, out)
         return out
 
     def book(self, work: float) -> None:

@@ -50,6 +50,7 @@ from hsc.sim.cell import SimulatedCell
 from hsc.sim.config import SimRates
 from hsc.sim.plant import Plant
 from hsc.system import DualArmSystem, paper_system, system_from_layout
+from hsc.validation import positive_number
 
 __all__ = ["FIRST_MOTION_THRESHOLD", "LIFT_SUCCESS_HEIGHT", "METRIC_KEYS", "STUDY_PARAMS", "TrialResult",
            "make_participant", "novice_trial", "paper_trial", "param_hash", "run_trial", "study_position"]
@@ -216,8 +217,7 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
         raise InvalidParameter(f"condition must be a name or a Condition, got {condition!r}")
     if population not in POPULATIONS:
         raise InvalidParameter(f"unknown population {population!r}; valid: {', '.join(POPULATIONS)}")
-    if not (isinstance(timeout, int | float) and math.isfinite(timeout) and timeout > 0):
-        raise InvalidParameter(f"timeout must be a finite number > 0 [s], got {timeout!r}")
+    positive_number(timeout, "timeout", unit="s")
     if system is None:
         system = paper_system(params or STUDY_PARAMS)
     elif params is not None and params != system.params:

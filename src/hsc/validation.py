@@ -41,7 +41,10 @@ def is_real(value: object) -> bool:
 
 # --------------------------------------------------------------------------- scalars
 def _as_float(value: object) -> float:
-    """A real number as a float; NaN for anything else (a bool, a text, an integer beyond float range)."""
+    """A real number (or a 0-d NumPy array of one) as a float; NaN for anything else (a bool, a
+    text, an integer beyond float range), which every check then refuses."""
+    if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "fiu":
+        value = value.item()
     if not is_real(value):
         return math.nan
     try:
@@ -50,40 +53,49 @@ def _as_float(value: object) -> float:
         return math.nan
 
 
-def require_positive(owner: str, name: str, value: object) -> None:
-    """``owner.name`` must be a finite number > 0 (InvalidParameter)."""
-    if not (is_real(value) and 0 < value < math.inf):  # type: ignore[operator]
-        raise InvalidParameter(f"{owner}.{name} must be a finite number > 0, got {show(value)}")
+def _in(unit: str) -> str:
+    return f" [{unit}]" if unit else ""
 
 
-def require_nonnegative(owner: str, name: str, value: object) -> None:
-    """``owner.name`` must be a finite number >= 0 (InvalidParameter)."""
-    if not (is_real(value) and 0 <= value < math.inf):  # type: ignore[operator]
-        raise InvalidParameter(f"{owner}.{name} must be a finite number >= 0, got {show(value)}")
-
-
-def require_range(owner: str, name: str, value: object, lo: float, hi: float) -> None:
-    """``owner.name`` must lie in the closed interval [lo, hi] (InvalidParameter)."""
-    if not (is_real(value) and lo <= value <= hi):  # type: ignore[operator]
-        raise InvalidParameter(f"{owner}.{name} must be in [{lo:g}, {hi:g}], got {show(value)}")
-
-
-def finite_number(value: object, what: str, error: type[HscError] = InvalidParameter) -> float:
-    """``value`` as a float, refused unless a finite real number (a 0-d NumPy array of one counts)."""
-    if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "fiu":
-        value = value.item()
+def finite_number(value: object, what: str, error: type[HscError] = InvalidParameter, *, unit: str = "") -> float:
+    """``value`` as a float, refused unless a finite real number."""
     number = _as_float(value)
     if not math.isfinite(number):
-        raise error(f"{what} must be a finite number, got {show(value)}")
+        raise error(f"{what} must be a finite number{_in(unit)}, got {show(value)}")
     return number
 
 
-def positive_number(value: object, what: str, error: type[HscError] = InvalidParameter) -> float:
+def positive_number(value: object, what: str, error: type[HscError] = InvalidParameter, *, unit: str = "") -> float:
     """``value`` as a float, refused unless a finite real number > 0."""
     number = _as_float(value)
     if not 0.0 < number < math.inf:
-        raise error(f"{what} must be a finite number > 0, got {show(value)}")
+        raise error(f"{what} must be a finite number > 0{_in(unit)}, got {show(value)}")
     return number
+
+
+def nonnegative_number(value: object, what: str, error: type[HscError] = InvalidParameter, *,
+                       unit: str = "") -> float:
+    """``value`` as a float, refused unless a finite real number >= 0."""
+    number = _as_float(value)
+    if not 0.0 <= number < math.inf:
+        raise error(f"{what} must be a finite number >= 0{_in(unit)}, got {show(value)}")
+    return number
+
+
+def require_positive(owner: str, name: str, value: object, unit: str = "") -> None:
+    """The dataclass field ``owner.name`` must be a finite number > 0 (InvalidParameter)."""
+    positive_number(value, f"{owner}.{name}", unit=unit)
+
+
+def require_nonnegative(owner: str, name: str, value: object, unit: str = "") -> None:
+    """The dataclass field ``owner.name`` must be a finite number >= 0 (InvalidParameter)."""
+    nonnegative_number(value, f"{owner}.{name}", unit=unit)
+
+
+def require_range(owner: str, name: str, value: object, lo: float, hi: float) -> None:
+    """The dataclass field ``owner.name`` must lie in the closed interval [lo, hi] (InvalidParameter)."""
+    if not lo <= _as_float(value) <= hi:
+        raise InvalidParameter(f"{owner}.{name} must be in [{lo:g}, {hi:g}], got {show(value)}")
 
 
 # --------------------------------------------------------------------------- vectors and matrices
@@ -132,5 +144,5 @@ def rigid_transform(T: object, what: str, error: type[HscError] = InvalidConfigu
     return M
 
 
-__all__ = ["finite_matrix", "finite_number", "finite_vector", "is_real", "positive_number", "require_nonnegative",
-           "require_positive", "require_range", "rigid_transform", "show"]
+__all__ = ["finite_matrix", "finite_number", "finite_vector", "is_real", "nonnegative_number", "positive_number",
+           "require_nonnegative", "require_positive", "require_range", "rigid_transform", "show"]

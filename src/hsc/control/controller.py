@@ -34,6 +34,7 @@ from hsc.costs import CostEvaluation
 from hsc.errors import InvalidConfiguration, InvalidParameter
 from hsc.master import DeviceProfile
 from hsc.system import DualArmSystem
+from hsc.validation import positive_number
 from hsc.vision import CameraIntrinsics, Feature, project_optical_xyz
 
 _CONSTRAINT_VIOLATED = ControlStatus.CONSTRAINT_VIOLATED.value
@@ -129,9 +130,7 @@ class SharedController:
         self._caps = wrench_caps(self.device)
         self.switch = ModeSwitch(self.params.d_th, self.params.hysteresis)
         self.k_B2 = self.params.k_B2 if condition.reactive_b else 0.0
-        if not (isinstance(control_period, int | float) and math.isfinite(control_period) and control_period > 0):
-            raise InvalidParameter(f"control_period must be a finite number > 0 [s], got {control_period!r}")
-        self.control_period = float(control_period)
+        self.control_period = positive_number(control_period, "control_period", unit="s")
         p = self.params
         self.limiters: dict[str, JointRateLimiter] = {}
         if p.limit_joint_rates:

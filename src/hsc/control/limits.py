@@ -49,7 +49,6 @@ trial; ``reset(qdot)`` starts from a known (measured) velocity instead.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,7 +61,7 @@ from hsc.control._limits_kernel import (
     rate_limit_step,
 )
 from hsc.errors import InvalidConfiguration, InvalidParameter
-from hsc.validation import finite_vector
+from hsc.validation import finite_vector, positive_number
 
 LIMIT_MARGIN = 0.005  # [rad] the braking curve ends this far inside the joint range
 
@@ -91,8 +90,7 @@ class JointRateLimiter:
 
     def __init__(self, acceleration_max: object, jerk_max: object, qdot_max: object, period: float,
                  q_min: object = None, q_max: object = None) -> None:
-        if not (isinstance(period, int | float) and math.isfinite(period) and period > 0.0):
-            raise InvalidParameter(f"control period must be a finite number > 0 [s], got {period!r}")
+        positive_number(period, "control period", unit="s")
         self.qdot_max = np.asarray(qdot_max, dtype=float)
         n = self.qdot_max.shape[0]
         self.acceleration_max = finite_vector(acceleration_max, n, "acceleration limits (one per joint)",
@@ -125,10 +123,7 @@ class JointRateLimiter:
         if qdot is None:
             self.velocity = np.zeros(n)
         else:
-            v = np.asarray(qdot, dtype=float)
-            if v.shape != (n,) or not np.all(np.isfinite(v)):
-                raise InvalidConfiguration(f"initial joint velocity must be {n} finite numbers, got {qdot!r}")
-            self.velocity = v.copy()
+            self.velocity = finite_vector(qdot, n, "initial joint velocity")
         self.acceleration = np.zeros(n)
 
     def braking_caps(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

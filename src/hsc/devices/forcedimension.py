@@ -68,6 +68,7 @@ import numpy as np
 from hsc.devices.base import DeviceSample
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
 from hsc.master import DEVICE_PROFILES, DeviceProfile, device_profile, finite_vector, saturate_wrench
+from hsc.validation import positive_number
 
 __all__ = ["DEFAULT_R_M_DEVICE", "ForceDimensionDevice", "profile_for_device_type"]
 
@@ -178,10 +179,7 @@ class ForceDimensionDevice:
         self.gripper_toggle = bool(gripper_toggle)
         self.gravity_compensation = bool(gravity_compensation)
         self.servo = bool(servo)
-        if not (isinstance(wrench_timeout, int | float) and math.isfinite(wrench_timeout) and wrench_timeout > 0):
-            raise InvalidParameter(f"ForceDimensionDevice.wrench_timeout must be a finite number > 0 [s], "
-                                   f"got {wrench_timeout!r}")
-        self.wrench_timeout = float(wrench_timeout)
+        self.wrench_timeout = positive_number(wrench_timeout, "ForceDimensionDevice.wrench_timeout", unit="s")
         self._clock = clock
         self.name = ""  # dhd.getSystemName once open
         self.overruns = 0  # servo periods that ended after their deadline

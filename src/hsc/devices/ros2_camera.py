@@ -35,6 +35,7 @@ from hsc.perception.calibration import CameraCalibration
 from hsc.perception.detectors import Detector
 from hsc.perception.tracker import FeatureTracker, Percept
 from hsc.ros2.node import RosNode, qos_state
+from hsc.validation import nonnegative_number
 from hsc.vision import Feature, FeatureStatus
 
 __all__ = ["Ros2Camera", "image_array"]
@@ -73,8 +74,7 @@ class Ros2Camera:
                  perceived_topic: str | None = "/hsc/perceived/target_b", image_timeout: float = 0.5,
                  open_timeout: float = 5.0, clock: Callable[[], float] = time.monotonic) -> None:
         for name, value in (("image_timeout", image_timeout), ("open_timeout", open_timeout)):
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                raise InvalidParameter(f"{name} must be a finite number >= 0 [s], got {value!r}")
+            nonnegative_number(value, name, unit="s")
         self.detector, self.objects = detector, objects
         self.fixed_calibration = calibration
         self.calibration: CameraCalibration | None = calibration

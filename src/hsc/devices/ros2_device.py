@@ -37,6 +37,7 @@ from hsc.devices.base import DeviceSample
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
 from hsc.master import DeviceProfile, saturate_wrench
 from hsc.ros2.node import RosNode, qos_command, qos_latched, qos_state, quaternion_matrix, stamp_seconds
+from hsc.validation import nonnegative_number
 
 __all__ = ["Ros2Device"]
 
@@ -64,8 +65,7 @@ class Ros2Device:
         for what, index in (("clutch_button", clutch_button), ("gripper_button", gripper_button)):
             if isinstance(index, bool) or not isinstance(index, int) or index < 0:
                 raise InvalidParameter(f"{what} must be a button index >= 0, got {index!r}")
-        if not (isinstance(open_timeout, int | float) and math.isfinite(open_timeout) and open_timeout >= 0):
-            raise InvalidParameter(f"open_timeout must be a finite number >= 0 [s], got {open_timeout!r}")
+        nonnegative_number(open_timeout, "open_timeout", unit="s")
         self.profile = profile
         self.renders_force = bool(renders_force)
         self.twist_topic, self.buttons_topic, self.wrench_topic = twist_topic, buttons_topic, wrench_topic

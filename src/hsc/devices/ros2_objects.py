@@ -23,8 +23,9 @@ from typing import Any
 import numpy as np
 
 from hsc.devices.base import ObjectSample
-from hsc.errors import DeviceLost, DeviceUnavailable, InvalidParameter
+from hsc.errors import DeviceLost, DeviceUnavailable
 from hsc.ros2.node import RosNode, qos_state
+from hsc.validation import nonnegative_number
 
 __all__ = ["Ros2Objects"]
 
@@ -40,8 +41,7 @@ class Ros2Objects:
                  target_topic: str | None = "/hsc/target_b", held_topic: str | None = "/hsc/object_held",
                  world_frame: str = "world", open_timeout: float = 5.0,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        if not (isinstance(open_timeout, int | float) and math.isfinite(open_timeout) and open_timeout >= 0):
-            raise InvalidParameter(f"open_timeout must be a finite number >= 0 [s], got {open_timeout!r}")
+        nonnegative_number(open_timeout, "open_timeout", unit="s")
         self.object_topic, self.target_topic, self.held_topic = object_topic, target_topic, held_topic
         self.world_frame = str(world_frame)
         self.open_timeout = float(open_timeout)

@@ -37,6 +37,7 @@ import numpy as np
 from hsc.devices.base import JointSample
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
 from hsc.ros2.node import RosNode, qos_command, qos_state, stamp_seconds
+from hsc.validation import nonnegative_number
 
 __all__ = ["Ros2Robot"]
 
@@ -79,9 +80,7 @@ class Ros2Robot:
                                    f"None/false (no gripper), got {gripper_topic!r}")
         self.gripper_topic: str | None = (f"/{self.name}/gripper/command" if gripper_topic == ""
                                           else gripper_topic or None)
-        if not (isinstance(open_timeout, int | float) and math.isfinite(open_timeout) and open_timeout >= 0):
-            raise InvalidParameter(f"open_timeout must be a finite number >= 0 [s], got {open_timeout!r}")
-        self.open_timeout = float(open_timeout)
+        self.open_timeout = nonnegative_number(open_timeout, "open_timeout", unit="s")
         self._clock = clock
         self._node = node
         self._own_node = node is None

@@ -33,6 +33,7 @@ import numpy as np
 
 from hsc.errors import DeviceUnavailable, InvalidParameter
 from hsc.perception.calibration import CameraCalibration
+from hsc.validation import finite_vector, positive_number
 from hsc.vision import MIN_DEPTH, Feature
 
 __all__ = ["BlobDetector", "Detection", "DetectionStatus", "Detector", "TagDetector", "import_cv2"]
@@ -141,13 +142,10 @@ class TagDetector:
                  family: str = "apriltag_36h11", border_margin: float = DEFAULT_BORDER_MARGIN) -> None:
         if isinstance(tag_id, bool) or not isinstance(tag_id, int) or tag_id < 0:
             raise InvalidParameter(f"tag_id must be an integer >= 0, got {tag_id!r}")
-        if not (isinstance(size, int | float) and math.isfinite(size) and size > 0):
-            raise InvalidParameter(f"tag size must be a finite number > 0 [m], got {size!r}")
+        positive_number(size, "tag size", unit="m")
         if family not in _DICTIONARIES:
             raise InvalidParameter(f"unknown tag family {family!r}; known: {', '.join(_DICTIONARIES)}")
-        point = np.asarray(point_in_tag, dtype=float)
-        if point.shape != (3,) or not np.all(np.isfinite(point)):
-            raise InvalidParameter(f"point_in_tag must be 3 finite numbers [m], got {point_in_tag!r}")
+        point = finite_vector(point_in_tag, 3, "point_in_tag [m]", InvalidParameter)
         if not (isinstance(border_margin, int | float) and math.isfinite(border_margin) and border_margin >= 0):
             raise InvalidParameter(f"border_margin must be a number >= 0 [px], got {border_margin!r}")
         cv2 = import_cv2()
@@ -201,8 +199,7 @@ class BlobDetector:
 
     def __init__(self, area: float, hsv_low: Any = (45, 120, 40), hsv_high: Any = (85, 255, 255), *,
                  min_pixels: int = 30, border_margin: float = DEFAULT_BORDER_MARGIN) -> None:
-        if not (isinstance(area, int | float) and math.isfinite(area) and area > 0):
-            raise InvalidParameter(f"blob area must be a finite number > 0 [m^2], got {area!r}")
+        positive_number(area, "blob area", unit="m^2")
         low, high = np.asarray(hsv_low, dtype=float), np.asarray(hsv_high, dtype=float)
         limits = np.array([179.0, 255.0, 255.0])
         if (low.shape != (3,) or high.shape != (3,) or np.any(low < 0) or np.any(high > limits)

@@ -41,6 +41,7 @@ from hsc.sim.config import ServoGains, SimRates
 from hsc.sim.contacts import CONTACT_MERGE_TIME, ContactMonitor, ab_contact_bodies, geom_body_names, touches
 from hsc.sim.scene import ArmIndex, ObjectIndex, Scene, build_scene, set_arm_configuration
 from hsc.system import DualArmSystem, system_from_layout
+from hsc.validation import finite_number, nonnegative_number
 from hsc.vision import CameraIntrinsics
 
 __all__ = ["Plant", "PlantState", "ServoGains", "SimRates"]
@@ -147,9 +148,7 @@ class Plant:
         self._grasp, self._target = system.layout.grasp_object, system.layout.target_object
         self._cube: ObjectIndex = self.scene.objects[self._grasp]
         self._belt_top = self._support_height()
-        if isinstance(contact_merge_time, bool) or not isinstance(contact_merge_time, int | float) or not (
-                math.isfinite(contact_merge_time) and contact_merge_time >= 0):
-            raise InvalidParameter(f"contact_merge_time must be a finite number >= 0 [s], got {contact_merge_time!r}")
+        nonnegative_number(contact_merge_time, "contact_merge_time", unit="s")
         # A-B contact events: separations shorter than contact_merge_time continue an event (hsc.sim.contacts)
         self._monitor = ContactMonitor(self.scene, round(contact_merge_time / self.rates.physics_dt))
         if not isinstance(rollout, bool):
@@ -208,8 +207,7 @@ class Plant:
 
     def set_conveyor_speed(self, speed: float) -> None:
         """Belt surface speed [m/s] along the belt's x axis (0: still)."""
-        if not (isinstance(speed, int | float) and not isinstance(speed, bool) and math.isfinite(speed)):
-            raise InvalidParameter(f"conveyor speed must be a finite number [m/s], got {speed!r}")
+        finite_number(speed, "conveyor speed", unit="m/s")
         g = self.scene.conveyor_geom
         if g < 0:
             if speed != 0.0:

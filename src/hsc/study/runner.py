@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import sys
 import time
@@ -38,6 +37,7 @@ from hsc.study.pool import (
     series_to_parquet,
 )
 from hsc.study.store import StudyConfig, StudyStore
+from hsc.validation import positive_number
 
 DEFAULT_TRIAL_FN = "hsc.trial:run_trial"
 # what this module offers from the pool, for callers of the runner
@@ -131,9 +131,7 @@ def study_config(subjects: int, *, seed: int = 0, params: SystemParams | str | P
         params = resolve_params(params)[0]
     if not isinstance(params, SystemParams):
         raise InvalidParameter(f"params must be a SystemParams or a TOML path, got {type(params).__name__}")
-    if isinstance(timeout, bool) or not isinstance(timeout, int | float) or not (math.isfinite(timeout)
-                                                                                 and timeout > 0):
-        raise InvalidParameter(f"timeout must be a finite number of seconds > 0, got {timeout!r}")
+    positive_number(timeout, "timeout", unit="s")
     toml = params.to_toml()
     layout_path = Path(layout).resolve() if layout is not None else PAPER_LAYOUT
     if not layout_path.is_file():
