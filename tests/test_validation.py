@@ -12,6 +12,7 @@ from hsc.validation import (
     finite_matrix,
     finite_number,
     finite_vector,
+    nonnegative_number,
     positive_number,
     require_nonnegative,
     require_positive,
@@ -124,3 +125,30 @@ def test_matrices_and_rigid_transforms() -> None:
             rigid_transform(bad, "base_pose")
     with pytest.raises(InvalidConfiguration, match="^base_pose must be a finite 4x4 matrix"):
         rigid_transform("eye", "base_pose")
+
+
+def test_units_are_named_and_bools_are_not_numbers() -> None:
+    with pytest.raises(InvalidParameter, match=r"^timeout must be a finite number > 0 \[s\], got True$"):
+        positive_number(True, "timeout", unit="s")
+    with pytest.raises(InvalidConfiguration, match=r"^dt must be a finite number > 0 \[s\], got -0\.01$"):
+        positive_number(-0.01, "dt", InvalidConfiguration, unit="s")
+    with pytest.raises(InvalidParameter, match=r"^open_timeout must be a finite number >= 0 \[s\], got -1$"):
+        nonnegative_number(-1, "open_timeout", unit="s")
+    with pytest.raises(InvalidParameter, match=r"^TankParams\.initial must be a finite number >= 0 \[J\], got nan$"):
+        require_nonnegative("TankParams", "initial", math.nan, unit="J")
+    with pytest.raises(InvalidParameter, match=r"^speed must be a finite number \[m/s\], got inf$"):
+        finite_number(math.inf, "speed", unit="m/s")
+    assert nonnegative_number(0, "open_timeout") == 0.0 and isinstance(nonnegative_number(0, "t"), float)
+    with pytest.raises(InvalidParameter, match="got a 401-digit integer"):
+        positive_number(10**400, "timeout")
+
+
+def test_callers_refuse_by_name() -> None:
+    """A few of the modules that use these checks: the field and its unit reach the user."""
+    from hsc.tank import TankParams
+    from hsc.trial import run_trial
+
+    with pytest.raises(InvalidParameter, match=r"^TankParams\.capacity must be a finite number >= 0 \[J\]"):
+        TankParams(capacity=-1.0)
+    with pytest.raises(InvalidParameter, match=r"^timeout must be a finite number > 0 \[s\], got True$"):
+        run_trial("SHR", timeout=True)  # type: ignore[arg-type]
