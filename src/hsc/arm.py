@@ -18,12 +18,12 @@ import numpy as np
 import pinocchio as pin
 
 from hsc import _arm_kernels
-from hsc.errors import InvalidConfiguration, ModelError
+from hsc.errors import ModelError
 from hsc.extras import install_hint, missing_modules
 from hsc.sphere_fit import LinkCoverage, coverage
 from hsc.spheres import SphereModel, spheres_from_urdf
 from hsc.urdf_model import UrdfModel
-from hsc.validation import rigid_transform
+from hsc.validation import finite_vector, rigid_transform
 
 log = logging.getLogger(__name__)
 COVERAGE_TOLERANCE = 0.005  # [m] a link with a sampled surface point further outside its spheres is warned about
@@ -193,25 +193,15 @@ class Arm:
     # --- validation ------------------------------------------------------------------------
 
     def check_q(self, q: np.ndarray, what: str = "q") -> np.ndarray:
-        """``q`` as a float (n,) array, or InvalidConfiguration naming the problem."""
-        try:
-            q = np.asarray(q, dtype=float)
-        except (TypeError, ValueError):  # strings, None, tables: not a configuration
-            raise InvalidConfiguration(f"{what} of arm {self.name!r} must be {self.dof} numbers [rad or m], "
-                                       f"got {str(q)[:80]}") from None
-        if q.shape != (self.dof,):
-            raise InvalidConfiguration(f"{what} of arm {self.name!r} must have shape ({self.dof},), got {q.shape}")
-        # non-finite iff an entry is (or absurdly large ones); a Python sum of 6-7 floats beats ndarray.sum
-        if not math.isfinite(sum(q.tolist())):
-            raise InvalidConfiguration(f"{what} of arm {self.name!r} has non-finite entries: {q}")
-        return q
+        """``q`` [rad or m] as a new float (n,) array, or InvalidConfiguration naming the problem."""
+        return finite_vector(q, self.dof, f"{what} of arm {self.name!r}")
 
     # --- kinematics --------------------------------------------------------------------------
 
     def kinematics(self, q: np.ndarray) -> ArmKinematics:
         """One Pinocchio pass: tool pose, tool Jacobian and its q-derivative, sphere centres and
         Jacobians, all in the world frame."""
-        q = np.array(self.check_q(q))  # the snapshot owns its copy
+        q = self.check_q(q)  # a new array: the snapshot owns it
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
         pin.computeJointKinematicHessians(model, data, q)

@@ -110,9 +110,8 @@ def finite_vector(value: object, size: int, what: str, error: type[HscError] = I
     if array.shape != (size,):
         raise error(f"{what} must have shape ({size},), got shape {array.shape}: {show(value)}")
     entries = array.tolist()
-    # one sum over the few entries; only when it overflows (an entry is non-finite, or they are
-    # absurdly large) look at each entry
-    if not math.isfinite(sum(map(abs, entries))) and not all(map(math.isfinite, entries)):
+    # a sum is non-finite if an entry is (or the entries overflow it): only then look at each entry
+    if not math.isfinite(sum(entries)) and not all(map(math.isfinite, entries)):
         raise error(f"{what} has non-finite entries: {show(value)}")
     if bound < math.inf and entries and max(map(abs, entries)) > bound:
         raise error(f"{what} must be {size} finite numbers of magnitude <= {bound:g}, got {show(value)}")
