@@ -138,7 +138,7 @@ def test_scene_camera_sees_the_cube_where_it_is(cell) -> None:
 
 @pytest.mark.parametrize("table, message", [
     ({"position": [0, 0, 1], "look_at": [0, 0, 0]}, "straight below"),
-    ({"position": [0, 0], "look_at": [1, 0, 0]}, "position must be 3"),
+    ({"position": [0, 0], "look_at": [1, 0, 0]}, r"position \[m\] must have shape \(3,\)"),
     ({"position": [0, 0, 1], "look_at": [1, 0, 0], "hfov": 4}, "hfov"),
     ({"position": [0, 0, 1], "look_at": [1, 0, 0], "fov": 1}, "unknown key"),
 ])
