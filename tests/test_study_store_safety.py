@@ -11,7 +11,8 @@ import pytest
 
 from hsc.errors import InvalidParameter
 from hsc.study.runner import run_study, study_config
-from hsc.study.store import DB_FILE, TRIALS_DIR, StudyFolderError, StudyStore
+from hsc.study.store import DB_FILE, TRIALS_DIR, StudyFolderError, StudyStore, creation
+from hsc.study.store.schema import create_schema
 
 SYNTHETIC = "hsc.study.synthetic:synthetic_trial"
 
@@ -19,18 +20,18 @@ SYNTHETIC = "hsc.study.synthetic:synthetic_trial"
 def test_an_interrupted_creation_leaves_no_half_made_study(tmp_path: Path, monkeypatch) -> None:
     folder = tmp_path / "study"
     config = study_config(2, trial_fn=SYNTHETIC)
-    original = StudyStore._fill_simulated
+    original = creation.fill_simulated
 
-    def interrupted(store, cfg):
-        store._create_schema()
+    def interrupted(conn, cfg):
+        create_schema(conn)
         raise KeyboardInterrupt  # Ctrl-C (or a kill) in the middle of the creation
 
-    monkeypatch.setattr(StudyStore, "_fill_simulated", staticmethod(interrupted))
+    monkeypatch.setattr(creation, "fill_simulated", interrupted)
     with pytest.raises(KeyboardInterrupt):
         StudyStore.create_simulated(folder, config)
     assert not (folder / DB_FILE).exists() and not list(folder.glob(".study.sqlite.*"))
     (folder / ".study.sqlite.999-dead.creating").write_bytes(b"left by a kill -9")
-    monkeypatch.setattr(StudyStore, "_fill_simulated", staticmethod(original))
+    monkeypatch.setattr(creation, "fill_simulated", original)
     with StudyStore.create_simulated(folder, config) as store:  # the rerun creates it
         assert store.counts()["pending"] == 16
         store.recover()  # run before every start: removes what a killed creation left

@@ -4,7 +4,7 @@ a trial function, in parallel, streamed into the study folder as trials finish.
 Executors: ``"local"`` (default) a ``ProcessPoolExecutor`` with one worker per core; ``"ray"``
 the same trials as Ray tasks on a local or remote cluster; ``"serial"`` everything in this
 process (debugging, closures as trial functions). Workers only compute: they return metrics and
-the series as Parquet bytes, and this process alone writes the folder (store.py), so a run can
+the series as Parquet bytes, and this process alone writes the folder (hsc.study.store), so a run can
 be killed at any moment and re-running the same command resumes it.
 """
 
