@@ -43,7 +43,7 @@ def test_teleop_watchdog_timeout_is_bounded(capsys, value: str) -> None:
 
 
 def test_teleop_watchdog_help_names_the_real_default(capsys) -> None:
-    from hsc.teleop.session import DEFAULT_WATCHDOG_TIMEOUT, MAX_WATCHDOG_TIMEOUT
+    from hsc.teleop.config import DEFAULT_WATCHDOG_TIMEOUT, MAX_WATCHDOG_TIMEOUT
 
     with pytest.raises(SystemExit):
         main(["teleop", "--help"])

@@ -24,8 +24,9 @@ pytest.importorskip("viser", reason="the viser package is not installed")
 
 from hsc.params import SystemParams  # noqa: E402
 from hsc.teleop.app import CAMERA_POSITION, STATION_POSITION, TeleopApp, client_holder  # noqa: E402
+from hsc.teleop.config import TeleopConfig  # noqa: E402
 from hsc.teleop.mapping import quaternion_to_matrix  # noqa: E402
-from hsc.teleop.session import TeleopConfig, TeleopSession  # noqa: E402
+from hsc.teleop.session import TeleopSession  # noqa: E402
 
 VIEWPORT = {"width": 960, "height": 640}
 SMALL_VIEWPORT = {"width": 720, "height": 480}
@@ -88,7 +89,7 @@ def _open(browser: object, app: TeleopApp, viewport: dict[str, int] = VIEWPORT) 
     page.get_by_text("hold by numbers").wait_for(timeout=20_000)
     _wait(lambda: set(app.server.get_clients()) - before, 10.0, "the tab to connect")
     cid = max(set(app.server.get_clients()) - before)
-    _wait(lambda: cid in app._tabs, 5.0, "the tab's handle")
+    _wait(lambda: cid in app.tabs, 5.0, "the tab's handle")
     return page, cid
 
 

@@ -13,8 +13,10 @@ import pytest
 
 from hsc.errors import HscError, InvalidParameter
 from hsc.teleop.access import AccessGuard, new_token
+from hsc.teleop.config import TeleopConfig
 from hsc.teleop.param_files import ParamFolder
-from hsc.teleop.session import GHOST, TeleopConfig, TeleopSession
+from hsc.teleop.session import TeleopSession
+from hsc.teleop.session_input import GHOST
 
 
 # ---------------------------------------------------------------- the checks alone

@@ -13,6 +13,7 @@ from hsc.errors import InvalidConfiguration, InvalidParameter
 from hsc.master import DeviceProfile, MasterDevice, so3_exp
 from hsc.params import SystemParams
 from hsc.teleop.arbiter import HandleArbiter
+from hsc.teleop.config import TeleopConfig
 from hsc.teleop.feature_view import feature_image
 from hsc.teleop.geometry import proximity_colours, sphere_clearances
 from hsc.teleop.mapping import (
@@ -22,7 +23,8 @@ from hsc.teleop.mapping import (
     matrix_to_quaternion,
     quaternion_to_matrix,
 )
-from hsc.teleop.session import GHOST, TeleopConfig, TeleopSession
+from hsc.teleop.session import TeleopSession
+from hsc.teleop.session_input import GHOST
 from hsc.teleop.spacemouse import SpaceMouseInput, reading_to_displacement
 from hsc.teleop.tuning import FORCE_CAP_KEY, TUNABLES, Tuning
 from hsc.teleop.watchdog import Watchdog

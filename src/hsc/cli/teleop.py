@@ -34,7 +34,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     teleop.add_argument("--control-hz", type=float, default=100.0, help="control rate [Hz] (default 100)")
     teleop.add_argument("--watchdog-timeout", type=float, default=None,
                         help="longest silence of the browser holding the handle [s] (default 0.25, at most 2, never "
-                        "below one control period)")  # hsc.teleop.session: DEFAULT_ and MAX_WATCHDOG_TIMEOUT
+                        "below one control period)")  # hsc.teleop.config: DEFAULT_ and MAX_WATCHDOG_TIMEOUT
     teleop.add_argument("--stop-b-on-loss", action="store_true",
                         help="also stop arm B while nobody drives (default: B stays autonomous)")
     teleop.add_argument("--no-camera", action="store_true", help="no rendered camera image (drawn picture only)")
@@ -49,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
     from hsc.conditions import Condition
     from hsc.sim.config import SimRates
     from hsc.teleop.access import LOOPBACK_HOSTS
-    from hsc.teleop.session import TeleopConfig, TeleopSession
+    from hsc.teleop.config import TeleopConfig
+    from hsc.teleop.session import TeleopSession
     from hsc.validation import require_positive
 
     Condition.parse(args.condition)  # a bad name fails before anything is built
