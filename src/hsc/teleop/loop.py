@@ -14,7 +14,8 @@ import time
 import traceback
 from collections.abc import Callable
 
-from hsc.teleop.session import Snapshot, TeleopSession
+from hsc.teleop.session import TeleopSession
+from hsc.teleop.snapshot import Snapshot
 from hsc.validation import require_positive
 
 __all__ = ["MAX_BEHIND", "ControlLoop"]
