@@ -7,7 +7,8 @@ import sqlite3
 from pathlib import Path
 from typing import Any
 
-from hsc.study.store import creation, recovery
+import hsc.study.store.creation as creation  # modules, not the package: it imports this one
+import hsc.study.store.recovery as recovery
 from hsc.study.store.config import StudyConfig
 from hsc.study.store.errors import StudyFolderError
 from hsc.study.store.folder import connect
