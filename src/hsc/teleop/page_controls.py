@@ -185,13 +185,13 @@ class ControlPanel:
         """Open (or close) the SpaceMouse; the page says why it is unavailable."""
         if on:
             ok, message = self.spacemouse.open()
-            self._message.content = message if ok else f"**SpaceMouse unavailable:** {message}"
             if ok:
                 _log.info("SpaceMouse: %s", message)
             else:
                 _log.warning("SpaceMouse unavailable: %s", message)
             if not ok and self._use_spacemouse.value:
-                self._values.assign(self._use_spacemouse, False)
+                self._values.assign(self._use_spacemouse, False)  # its handler says "SpaceMouse closed"
+            self._message.content = message if ok else f"**SpaceMouse unavailable:** {message}"  # ... so: after it
         else:
             self.spacemouse.close()
             self._message.content = "SpaceMouse closed"
