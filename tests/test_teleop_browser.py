@@ -212,7 +212,7 @@ def test_invalid_slider_value_is_refused_in_the_page(fresh: TeleopApp, main_tab:
     _wait(lambda: session.tuning.params.control.k_M == 1.5, 5.0, "a valid value to be accepted")
     # the hook the slider calls, directly: refused, slider put back
     assert not fresh.apply_slider("control.d_th", 0.01)
-    assert fresh._sliders["control.d_th"].value == session.tuning.params.control.d_th
+    assert fresh.controls._sliders["control.d_th"].value == session.tuning.params.control.d_th
     page.get_by_text("save parameters").click()
     saved = fresh.params_dir / "tuned.toml"
     _wait(saved.exists, 5.0, "the parameter file")
