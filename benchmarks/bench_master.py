@@ -14,7 +14,8 @@ import time
 
 import numpy as np
 
-from hsc.master import DEFAULT_DEVICE, MasterDevice
+from hsc.devices.master_dynamics import MasterDevice
+from hsc.devices.profiles import DEFAULT_DEVICE
 
 
 def main() -> None:

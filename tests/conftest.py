@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import hsc
-from hsc.robots.dh import DHRow, joint_origins_from_dh, last_fixed_part, rpy_from_matrix
+from hsc.geometry import matrix_to_rpy
+from hsc.robots.dh import DHRow, joint_origins_from_dh, last_fixed_part
 
 SEVEN_DOF_DH = [
     DHRow(a=0.0, d=0.34, alpha=-math.pi / 2),
@@ -30,7 +31,7 @@ def seven_dof_urdf() -> str:
     parts += [f'  <link name="l{i}"/>' for i in range(1, 8)]
     links = ["base"] + [f"l{i}" for i in range(1, 8)]
     for i, T in enumerate(joint_origins_from_dh(SEVEN_DOF_DH)):
-        rpy = " ".join(f"{v:.12g}" for v in rpy_from_matrix(T[:3, :3]))
+        rpy = " ".join(f"{v:.12g}" for v in matrix_to_rpy(T[:3, :3]))
         xyz = " ".join(f"{v:.12g}" for v in T[:3, 3])
         parts += [
             f'  <joint name="j{i + 1}" type="revolute">',
@@ -42,7 +43,7 @@ def seven_dof_urdf() -> str:
         ]
     T = last_fixed_part(SEVEN_DOF_DH)
     xyz = " ".join(f"{v:.12g}" for v in T[:3, 3])
-    rpy = " ".join(f"{v:.12g}" for v in rpy_from_matrix(T[:3, :3]))
+    rpy = " ".join(f"{v:.12g}" for v in matrix_to_rpy(T[:3, :3]))
     parts += ['  <link name="tool"/>', '  <joint name="tool_joint" type="fixed">',
               f'    <origin xyz="{xyz}" rpy="{rpy}"/>', '    <parent link="l7"/><child link="tool"/>',
               "  </joint>", "</robot>"]

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 import hsc
-from hsc.master import MasterDevice
+from hsc.devices.master_dynamics import MasterDevice
 from hsc.operator import SimulatedOperator, sample_subject
 from hsc.trial import STUDY_PARAMS
 

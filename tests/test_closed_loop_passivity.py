@@ -18,7 +18,8 @@ import pytest
 
 import hsc
 from hsc.control.status import ControlStatus, Mode
-from hsc.master import DeviceProfile, MasterDevice, MasterParams
+from hsc.devices.master_dynamics import MasterDevice, MasterParams
+from hsc.devices.profiles import DeviceProfile
 from hsc.operator import Hand, sample_subject
 from hsc.passivity import PassivityMonitor, master_port_energy
 from hsc.tank import EnergyTank, TankParams

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import hsc
+import hsc.devices.profiles
 from hsc.control.autonomous import visual_task_jacobian
 from hsc.control.kinematic_utils import twist_rotation
 from hsc.control.operator_arm import (
@@ -186,7 +187,7 @@ def test_haptic_cue_points_downhill(system):
 def test_saturation_and_haptics_off(system):
     q_a, q_b = system.configuration("pregrasp")
     cmd = hsc.SharedController(system, hsc.Condition.parse("TH")).step(observation(system, q_a, q_b), np.zeros(6))
-    device = hsc.master.device_profile(system.params.device)
+    device = hsc.devices.profiles.device_profile(system.params.device)
     assert np.all(np.abs(cmd.master_force[:3]) <= device.max_force + 1e-12)
     assert np.all(np.abs(cmd.master_force[3:]) <= device.max_torque + 1e-12)
     assert np.abs(cmd.unsaturated_force).max() > device.max_force

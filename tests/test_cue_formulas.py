@@ -26,7 +26,7 @@ import pytest
 
 import hsc
 from hsc.control.status import ControlStatus, Mode
-from hsc.master import DeviceProfile
+from hsc.devices.profiles import DeviceProfile
 from hsc.trial import STUDY_PARAMS
 
 UNSATURATED = DeviceProfile(name="unsaturated", max_force=1e6, max_torque=1e6, workspace_radius=1.0,

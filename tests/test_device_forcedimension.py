@@ -18,8 +18,9 @@ import standin_forcedimension as standin
 
 from hsc.devices.base import HapticDevice
 from hsc.devices.forcedimension import ForceDimensionDevice
+from hsc.devices.profiles import DEVICE_PROFILES
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration
-from hsc.master import DEVICE_PROFILES, so3_exp
+from hsc.geometry import so3_exp
 
 
 @pytest.fixture

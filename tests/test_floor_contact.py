@@ -8,6 +8,7 @@ import numpy as np
 from vendor_robots import vendor_urdf
 
 import hsc
+import hsc.geometry
 from hsc.environment import Environment, Plane
 from hsc.floor_contact import spheres_always_touching
 
@@ -22,7 +23,7 @@ def test_ur5_shoulder_sphere_in_the_floor_is_left_out(caplog):
     floor = Environment((Plane("floor", np.zeros(3), np.array([0.0, 0.0, 1.0])),))
     arm = hsc.Arm.from_urdf(vendor_urdf("ur5"), tool_frame="tool0", name="A")
     other = hsc.Arm.from_urdf(vendor_urdf("panda"), tool_frame="panda_hand_tcp", name="B",
-                              base_pose=hsc.layout.pose_matrix(np.array([1.5, 0.0, 0.0]), np.zeros(3)))
+                              base_pose=hsc.geometry.pose_matrix(np.array([1.5, 0.0, 0.0]), np.zeros(3)))
     before = spheres_always_touching(arm, floor)
     assert before.any()
     with caplog.at_level(logging.INFO, logger="hsc.floor_contact"):

@@ -10,8 +10,8 @@ import hsc
 from hsc.control.limits import JointRateLimiter
 from hsc.control.status import ControlStatus, Mode
 from hsc.control.stiffness import channel_scaling
+from hsc.devices.master_dynamics import MasterDevice
 from hsc.errors import InvalidParameter
-from hsc.master import MasterDevice
 from hsc.trial import STUDY_PARAMS
 
 T = 0.01  # [s] control period

@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hsc.master import MasterDevice
+from hsc.devices.master_dynamics import MasterDevice
 from hsc.operator.clutch import (
     CLUTCH_GIVE_UP,
     CLUTCH_MIN_DURATION,

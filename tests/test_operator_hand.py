@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 import hsc
-from hsc.master import MasterDevice, so3_exp, so3_log
+from hsc.devices.master_dynamics import MasterDevice
+from hsc.devices.master_dynamics import kernel_so3_exp as so3_exp
+from hsc.devices.master_dynamics import kernel_so3_log as so3_log
 from hsc.operator.hand import LOCK_RELAX_TIME, NEUROMUSCULAR_BANDWIDTH, Hand
 from hsc.operator.subject import sample_subject
 

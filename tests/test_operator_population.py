@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import hsc
+from hsc.devices.master_dynamics import MasterDevice
 from hsc.errors import InvalidParameter
-from hsc.master import MasterDevice
 from hsc.operator import Percept, Phase, SimulatedOperator, sample_subject
 from hsc.operator.interface import handle_twist
 from hsc.operator.population import (

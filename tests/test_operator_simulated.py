@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import hsc
-from hsc.master import MasterDevice
+from hsc.devices.master_dynamics import MasterDevice
 from hsc.operator import Phase, SimulatedOperator, sample_subject
 from hsc.trial import STUDY_PARAMS
 from tests.operator_support import CUBE, cube_pose, still_operator, tcp_down

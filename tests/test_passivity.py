@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from hsc.devices.master_dynamics import MasterDevice, MasterParams
 from hsc.errors import InvalidConfiguration, InvalidParameter
-from hsc.master import MasterDevice, MasterParams
 from hsc.operator import Hand, sample_subject
 from hsc.passivity import (
     PassivityMonitor,

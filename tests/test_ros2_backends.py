@@ -16,8 +16,8 @@ import pytest
 from ros2_support import new_domain_id, rclpy_or_skip, ros_env, wait_until
 
 import hsc
+from hsc.devices.profiles import DeviceProfile
 from hsc.errors import DeviceError, DeviceUnavailable, InvalidConfiguration, InvalidParameter
-from hsc.master import DeviceProfile
 
 
 @pytest.fixture()

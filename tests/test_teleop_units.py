@@ -9,8 +9,10 @@ import threading
 import numpy as np
 import pytest
 
+from hsc.devices.master_dynamics import MasterDevice
+from hsc.devices.profiles import DeviceProfile
 from hsc.errors import InvalidConfiguration, InvalidParameter
-from hsc.master import DeviceProfile, MasterDevice, so3_exp
+from hsc.geometry import so3_exp
 from hsc.params import SystemParams
 from hsc.teleop.arbiter import HandleArbiter
 from hsc.teleop.config import TeleopConfig

@@ -10,8 +10,9 @@ import math
 import numpy as np
 import pytest
 
+from hsc.devices.master_dynamics import MasterDevice
+from hsc.devices.profiles import DeviceProfile
 from hsc.errors import InvalidConfiguration
-from hsc.master import DeviceProfile, MasterDevice
 from hsc.teleop.mapping import HandleMapping, HandlePose
 from hsc.teleop.virtual_handle import VirtualHandle
 

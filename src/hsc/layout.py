@@ -17,29 +17,12 @@ import numpy as np
 
 from hsc.environment import Box, Environment, Obstacle, Plane
 from hsc.errors import LayoutError
+from hsc.geometry import pose_matrix, rpy_to_matrix
 from hsc.robots import ROBOTS_DIR
 from hsc.toml_io import read_toml
 from hsc.validation import finite_vector
 
 PAPER_LAYOUT = Path(__file__).resolve().parent / "data" / "paper_scene.toml"
-
-
-def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
-    """R = Rz(yaw) Ry(pitch) Rx(roll), the URDF convention."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
-
-
-def pose_matrix(xyz: np.ndarray, rpy: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = rpy_to_matrix(rpy)
-    T[:3, 3] = xyz
-    return T
 
 
 @dataclass(frozen=True)

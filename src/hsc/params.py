@@ -11,15 +11,13 @@ import math
 from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
+from typing import Any, ClassVar, TypeVar
 
+from hsc.devices.profiles import DeviceProfile, device_profile
 from hsc.errors import InvalidParameter
 from hsc.toml_io import read_toml
 from hsc.validation import is_real, require_range, show
 from hsc.validation import require_positive as require_positive  # still importable here (older imports)
-
-if TYPE_CHECKING:
-    from hsc.master import DeviceProfile
 
 T = TypeVar("T")
 
@@ -271,7 +269,7 @@ class SystemParams:
 
     cost: CostParams = field(default_factory=CostParams)
     control: ControlParams = field(default_factory=ControlParams)
-    device: str = "virtuose6d-desktop"  # a name of hsc.master.DEVICE_PROFILES
+    device: str = "virtuose6d-desktop"  # a name of hsc.devices.profiles.DEVICE_PROFILES
     # [N] per translational axis: caps the cue below the device's own max_force (0: no extra cap);
     # an override may only lower the device's limit
     device_force_cap: float = 0.0
@@ -280,8 +278,6 @@ class SystemParams:
     RANGES: ClassVar[Mapping[str, Range]] = {"device_force_cap": Range(0.0, 15.0, "N")}
 
     def __post_init__(self) -> None:
-        from hsc.master import device_profile  # local: hsc.master imports this module
-
         if not isinstance(self.device, str):
             raise InvalidParameter(f"SystemParams.device must be a device name (a string), got {self.device!r}")
         profile = device_profile(self.device)  # raises InvalidParameter listing the valid names
@@ -293,8 +289,6 @@ class SystemParams:
 
     def device_profile(self) -> DeviceProfile:
         """The master's profile with ``device_force_cap`` applied (the cue saturates there)."""
-        from hsc.master import device_profile
-
         profile = device_profile(self.device)
         return replace(profile, max_force=self.device_force_cap) if self.device_force_cap > 0 else profile
 

@@ -36,8 +36,9 @@ from pathlib import Path
 import numpy as np
 
 from hsc.errors import LayoutError, ModelError
-from hsc.layout import CAMERA_OPTIONS, GRIPPER_OPTIONS, pose_matrix
-from hsc.robots.dh import homogeneous, rpy_from_matrix
+from hsc.geometry import matrix_to_rpy, pose_matrix
+from hsc.layout import CAMERA_OPTIONS, GRIPPER_OPTIONS
+from hsc.robots.dh import homogeneous
 from hsc.robots.viper import _camera, _gripper
 from hsc.urdf_model import JointInfo, UrdfModel
 
@@ -131,7 +132,7 @@ def _weld(robot: ET.Element, joints: Mapping[str, JointInfo], locked: Mapping[st
                 element.remove(child)
         element.set("type", "fixed")
         fmt = lambda v: " ".join(f"{float(x):.12g}" for x in v)  # noqa: E731
-        element.insert(0, ET.Element("origin", xyz=fmt(T[:3, 3]), rpy=fmt(rpy_from_matrix(T[:3, :3]))))
+        element.insert(0, ET.Element("origin", xyz=fmt(T[:3, 3]), rpy=fmt(matrix_to_rpy(T[:3, :3]))))
 
 
 @lru_cache(maxsize=32)

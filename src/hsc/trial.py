@@ -36,10 +36,10 @@ from hsc._version import __version__
 from hsc.conditions import ALL_CONDITIONS, Condition
 from hsc.control.controller import SharedController
 from hsc.devices.base import ObjectSource
+from hsc.devices.profiles import DeviceProfile
 from hsc.errors import HscError, InvalidParameter, LayoutError
 from hsc.layout import check_trial_layout
 from hsc.loop import ClosedLoop, LoopConfig, TickLog
-from hsc.master import DeviceProfile
 from hsc.operator.population import POPULATIONS, crosstalk_axes, population_skill, view_angle
 from hsc.operator.simulated_operator import SimulatedOperator
 from hsc.operator.subject import SubjectProfile, sample_subject

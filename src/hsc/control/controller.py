@@ -24,15 +24,16 @@ from hsc.conditions import Condition
 from hsc.control import _kinematic_kernels
 from hsc.control.autonomous import autonomous_arm_command
 from hsc.control.guard import all_finite, bounded_vector, check_feature, guard_outputs
-from hsc.control.guidance import guidance_force, saturated, wrench_caps
+from hsc.control.guidance import guidance_force, saturated
 from hsc.control.interface_map import InterfaceMap, interface_map
 from hsc.control.limits import JointRateLimiter
 from hsc.control.operator_arm import LOCKED_AXES, ModeSwitch, OperatorCommand, operator_arm_command
 from hsc.control.status import ControlStatus, Mode
 from hsc.control.stiffness import HESSIAN_STEP, channel_map, channel_scaling, rendered_stiffness, stiffness_bound
 from hsc.costs import CostEvaluation
+from hsc.devices.profiles import DeviceProfile
+from hsc.devices.saturation import wrench_caps
 from hsc.errors import InvalidConfiguration, InvalidParameter
-from hsc.master import DeviceProfile
 from hsc.system import DualArmSystem
 from hsc.validation import positive_number
 from hsc.vision import CameraIntrinsics, Feature, project_optical_xyz

@@ -7,7 +7,7 @@
 J_A^-T is the transpose of the same damped inverse A that maps u_A to qdot_A, and the cue is
 taken back into the master frame with R_world_master^T, so each cue is the exact adjoint of
 its control law (the skew-symmetric interconnection of eqs 21-23). The locks of the unused
-master axes (footnote 1) are rendered by the device loop (hsc.master), not here.
+master axes (footnote 1) are rendered by the device loop (hsc.devices.master_dynamics), not here.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from hsc.control import _guidance_kernels
 from hsc.control.kinematic_utils import twist_rotation
 from hsc.control.operator_arm import S_TRANSLATION, SELECTION, OperatorCommand
 from hsc.control.status import Mode
-from hsc.master import DeviceProfile, saturate_wrench
 
 
 def guidance_force(mode: Mode, command: OperatorCommand, grad_qa_H: np.ndarray, k_M: float,
@@ -34,10 +33,6 @@ def guidance_force(mode: Mode, command: OperatorCommand, grad_qa_H: np.ndarray, 
 
 
 def saturated(force: np.ndarray, caps: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Per-axis clamp at the device caps (6,) [N, N m] (``wrench_caps``), and whether it clamped."""
+    """Per-axis clamp at the device caps (6,) [N, N m] (``hsc.devices.saturation.wrench_caps``), and
+    whether it clamped."""
     return _guidance_kernels.clamp(np.ascontiguousarray(force, dtype=float), np.ascontiguousarray(caps, dtype=float))
-
-
-def wrench_caps(profile: DeviceProfile) -> np.ndarray:
-    """The per-axis limits (6,) of a device: max_force x3, max_torque x3 (as saturate_wrench)."""
-    return np.abs(saturate_wrench(np.full(6, np.inf), profile))

@@ -7,11 +7,6 @@ import numpy as np
 from hsc.control import _kinematic_kernels
 
 
-def skew(v: np.ndarray) -> np.ndarray:
-    """[v]x (3, 3): skew(v) @ w = v x w."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 def twist_rotation(R: np.ndarray) -> np.ndarray:
     """blockdiag(R, R) (6, 6): re-expresses a twist or wrench [linear; angular] in another frame."""
     T = np.zeros((6, 6))

@@ -16,9 +16,9 @@ import numpy as np
 
 from hsc.arm import ArmKinematics
 from hsc.control import _operator_arm_kernels
-from hsc.control.kinematic_utils import skew
 from hsc.control.status import ControlStatus, Mode
 from hsc.errors import InvalidParameter
+from hsc.geometry import skew
 from hsc.params import ControlParams
 
 P_DESIRED = np.array([0.0, 0.0, 1.0])  # p_d = Z_G, the approach axis, in G (eq 9)

@@ -22,7 +22,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from hsc.master import DeviceProfile
+from hsc.devices.profiles import DeviceProfile
 
 __all__ = ["DeviceSample", "HapticDevice", "JointSample", "ObjectSample", "ObjectSource", "Robot"]
 

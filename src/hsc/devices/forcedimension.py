@@ -66,9 +66,10 @@ from typing import Any
 import numpy as np
 
 from hsc.devices.base import DeviceSample
+from hsc.devices.profiles import DEVICE_PROFILES, DeviceProfile, device_profile
+from hsc.devices.saturation import saturate_wrench
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
-from hsc.master import DEVICE_PROFILES, DeviceProfile, device_profile, finite_vector, saturate_wrench
-from hsc.validation import positive_number
+from hsc.validation import finite_vector, positive_number
 
 __all__ = ["DEFAULT_R_M_DEVICE", "ForceDimensionDevice", "profile_for_device_type"]
 
@@ -427,3 +428,4 @@ class ForceDimensionDevice:
             else:
                 self.overruns += 1
                 deadline = time.monotonic()  # no catch-up burst after a stall
+

@@ -34,8 +34,9 @@ from typing import Any
 import numpy as np
 
 from hsc.devices.base import DeviceSample
+from hsc.devices.profiles import DeviceProfile
+from hsc.devices.saturation import saturate_wrench
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
-from hsc.master import DeviceProfile, saturate_wrench
 from hsc.ros2.node import RosNode, qos_command, qos_latched, qos_state, quaternion_matrix, stamp_seconds
 from hsc.validation import nonnegative_number
 
@@ -224,3 +225,4 @@ class Ros2Device:
             msg = self._types["locks"]()
             msg.data = [int(v) for v in m]
             pub.publish(msg)
+

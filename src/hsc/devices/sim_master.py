@@ -21,9 +21,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hsc.devices._validate import axis_mask, clipped_wrench
+from hsc.devices._validate import axis_mask
 from hsc.devices.base import DeviceSample
-from hsc.master import DeviceProfile, MasterDevice
+from hsc.devices.master_dynamics import MasterDevice
+from hsc.devices.profiles import DeviceProfile
+from hsc.devices.saturation import clipped_wrench
 
 if TYPE_CHECKING:
     from hsc.control.controller import Command

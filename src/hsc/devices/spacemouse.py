@@ -48,9 +48,9 @@ from typing import Any
 import numpy as np
 
 from hsc.devices.base import DeviceSample
+from hsc.devices.profiles import DEFAULT_DEVICE, DeviceProfile, device_profile
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
-from hsc.master import DEFAULT_DEVICE, DeviceProfile, device_profile, finite_vector
-from hsc.validation import require_positive, require_range
+from hsc.validation import finite_vector, require_positive, require_range
 
 __all__ = ["R_M_HID", "SpaceMouseDevice", "axes_to_twist", "hid_axes_to_master", "normalised_axes"]
 
@@ -301,3 +301,4 @@ class SpaceMouseDevice:
                     self._failure = f"the SpaceMouse reader failed ({_first_line(exc)})"
                 return
             self._stop.wait(self.poll_period)
+

@@ -3,7 +3,7 @@
 The maths is documented in :class:`hsc.operator.hand.Hand`; this module runs it at the master rate
 without Python overhead. :func:`drive_device` integrates ``ticks`` master ticks of hand + device
 in one call: per tick the hand wrench f_h from the current handle state, the faded cue f_m, then
-one :func:`hsc._master_kernels.master_step`, with the cue passed through the energy tank of
+one :func:`hsc.devices._master_dynamics_kernel.master_step`, with the cue passed through the energy tank of
 :mod:`hsc.tank` (exact accounting: a tick whose cue work would take the tank below its floor is
 stepped again with the cue scaled down). The trial loop calls it once per control period.
 
@@ -15,7 +15,8 @@ Layouts (flat float arrays):
 - hand parameters ``hp``: K (6,), B (6,), neuromuscular bandwidth [rad/s], lock relax time [s],
   tremor amplitude [m], number of tremor components n, then omega (3 n,) [rad/s] and phase
   (3 n,) [rad], both row-major (axis, component);
-- device state and parameters: the layouts of :mod:`hsc._master_kernels`;
+- device state and parameters: the layouts of :mod:`hsc.devices._master_dynamics_kernel` (``X_*``,
+  ``P_*``); the device hands out copies and adopts the new state (``MasterDevice.coupling``);
 - tank state and parameters: the layouts of :mod:`hsc.tank`.
 """
 
@@ -26,8 +27,8 @@ import math
 import numpy as np
 from numba import njit
 
-from hsc import _master_kernels as _mk
 from hsc import tank as _tank
+from hsc.devices import _master_dynamics_kernel as _mk
 
 _jit = njit(cache=True, nogil=True)
 
@@ -68,7 +69,7 @@ TANK_RETRIES = 3  # scaled re-steps before a refused tick is rendered without cu
 @_jit
 def _rotate_left(r0, r1, r2, R, E, T):
     """R <- exp(skew(r)) @ R, row-major (9,) arrays; E, T scratch (9,)."""
-    _mk._so3_exp_flat(r0, r1, r2, E)
+    _mk.so3_exp_flat(r0, r1, r2, E)
     _mk.mat3_product(E, R, T, False)
     for i in range(9):
         R[i] = T[i]
@@ -110,13 +111,13 @@ def hand_wrench(hs, hp, x, prm, dt, f):
             hs[H_XE + i] -= step * hs[H_BRACE + i] / hp[HP_K + i]
         _rotate_left(-step * hs[H_BRACE + 3] / hp[HP_K + 3], -step * hs[H_BRACE + 4] / hp[HP_K + 4],
                      -step * hs[H_BRACE + 5] / hp[HP_K + 5], R_e, E, T)
-    R = x[3:12]
+    R = x[_mk.X_ROTATION:_mk.X_ROTATION + 9]
     # on locked axes the equilibrium relaxes toward the handle
     if prm[_mk.P_ANY_LOCK] != 0.0:
         relax = dt / hp[HP_LOCK_RELAX]
         for i in range(3):
             if prm[_mk.P_LOCK_MASK + i] != 0.0:
-                hs[H_XE + i] -= relax * (hs[H_XE + i] - x[i])
+                hs[H_XE + i] -= relax * (hs[H_XE + i] - x[_mk.X_POSITION + i])
         if prm[_mk.P_LOCK_MASK + 3] != 0.0 or prm[_mk.P_LOCK_MASK + 4] != 0.0 or prm[_mk.P_LOCK_MASK + 5] != 0.0:
             _log_of_product_transposed(R_e, R, G, r, 0)
             _rotate_left(-relax * r[0] * prm[_mk.P_LOCK_MASK + 3], -relax * r[1] * prm[_mk.P_LOCK_MASK + 4],
@@ -132,10 +133,11 @@ def hand_wrench(hs, hp, x, prm, dt, f):
             arg = omega * now + hp[HP_TREMOR + 3 * n + i * n + c]
             dx += math.sin(arg)
             dv += omega * math.cos(arg)
-        f[i] = hp[HP_K + i] * (hs[H_XE + i] + a * dx - x[i]) + hp[HP_B + i] * (hs[H_VE + i] + a * dv - x[12 + i])
+        f[i] = (hp[HP_K + i] * (hs[H_XE + i] + a * dx - x[_mk.X_POSITION + i])
+                + hp[HP_B + i] * (hs[H_VE + i] + a * dv - x[_mk.X_TWIST + i]))
     _log_of_product_transposed(R_e, R, G, r, 0)
     for i in range(3):
-        f[3 + i] = hp[HP_K + 3 + i] * r[i] + hp[HP_B + 3 + i] * (hs[H_VE + 3 + i] - x[15 + i])
+        f[3 + i] = hp[HP_K + 3 + i] * r[i] + hp[HP_B + 3 + i] * (hs[H_VE + 3 + i] - x[_mk.X_TWIST + 3 + i])
 
 
 @_jit
@@ -177,7 +179,7 @@ def drive_device(hs, hp, x, prm, f_m, t0, fade_from, fade_time, dt, ticks, n_sub
 
     ``hs``, ``x`` and ``ts`` are updated in place only when every tick succeeded; the result holds
     the sums of f_h and of the rendered f_m over the ticks, the human port work [J], the status of
-    :mod:`hsc._master_kernels`, the failed tick, the cue's port work [J] and the smallest tank
+    :mod:`hsc.devices._master_dynamics_kernel`, the failed tick, the cue's port work [J] and the smallest tank
     scale of the period.
     """
     out = np.zeros(D_SIZE)
@@ -203,7 +205,7 @@ def drive_device(hs, hp, x, prm, f_m, t0, fade_from, fade_time, dt, ticks, n_sub
             out[D_STATUS] = step[_mk.O_STATUS]
             out[D_TICK] = k
             return out
-        for i in range(18):
+        for i in range(_mk.STATE_SIZE):
             state[i] = step[_mk.O_STATE + i]
         for i in range(6):
             out[D_FH + i] += f_h[i]
@@ -215,7 +217,7 @@ def drive_device(hs, hp, x, prm, f_m, t0, fade_from, fade_time, dt, ticks, n_sub
     out[D_SCALE] = scale
     for i in range(HS_SIZE):
         hs[i] = hand[i]
-    for i in range(18):
+    for i in range(_mk.STATE_SIZE):
         x[i] = state[i]
     for i in range(_tank.TS_SIZE):
         ts[i] = tank[i]

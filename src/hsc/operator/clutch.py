@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from hsc.master import MasterDevice, so3_exp, so3_log
+from hsc.devices.master_dynamics import MasterDevice
+from hsc.devices.master_dynamics import kernel_so3_exp as so3_exp
+from hsc.devices.master_dynamics import kernel_so3_log as so3_log
 from hsc.operator._vectors import norm as _norm
 from hsc.operator.hand import Hand
 

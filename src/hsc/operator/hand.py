@@ -6,7 +6,7 @@ moving equilibrium, coupled to the simulated device (eq 2) at the master rate.
 in one call (:meth:`Hand.drive`).
 
 Frames and units: the handle pose, twist and wrenches are in the device workspace frame W
-(hsc.master); SI units (m, rad, s, N, N m).
+(hsc.devices.master_dynamics); SI units (m, rad, s, N, N m).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from typing import NamedTuple
 import numpy as np
 
 from hsc import tank as _tank
+from hsc.devices.master_dynamics import MasterDevice
 from hsc.errors import InvalidConfiguration
-from hsc.master import MasterDevice
 from hsc.operator import _hand_kernel as _hk
 from hsc.operator.subject import SubjectProfile
 from hsc.tank import EnergyTank, TankParams
@@ -116,9 +116,9 @@ class Hand:
 
     def wrench(self, device: MasterDevice, dt: float) -> np.ndarray:
         """Advance the equilibrium by dt [s] and return f_h (6,) [N, N m] in W for the coming step."""
-        x, prm = device.kernel_state()
+        coupled = device.coupling(dt)
         f = np.empty(6)
-        _hk.hand_wrench(self._hs, self._hp, x, prm, float(dt), f)
+        _hk.hand_wrench(self._hs, self._hp, coupled.state, coupled.params, float(dt), f)
         return f
 
     def drive(self, device: MasterDevice, f_m: np.ndarray, ticks: int, dt: float, *, t0: float | None = None,
@@ -139,19 +139,18 @@ class Hand:
         # the sum is non-finite iff an entry is (or the entries are absurdly large): one cheap check
         if f_m.shape != (6,) or not math.isfinite(float(f_m.sum())):
             raise InvalidConfiguration(f"f_m must be a finite (6,) wrench, got {f_m!r}")
-        n_sub, h = device.substeps(dt)
-        x, prm = device.kernel_state()
-        start = device.time if t0 is None else float(t0)
+        coupled = device.coupling(dt)
+        start = coupled.time if t0 is None else float(t0)
         if tank is None:
             ts, tp = _NO_TANK_STATE, _NO_TANK_PARAMS  # a disabled tank: accounts into scratch, never scales
         else:
             ts, tp = tank.state_vector(), tank.kernel_params()
-        out = _hk.drive_device(self._hs, self._hp, x, prm, f_m, start, float(fade_from), float(fade_time),
-                               float(dt), ticks, n_sub, h, ts, tp)
+        out = _hk.drive_device(self._hs, self._hp, coupled.state, coupled.params, f_m, start, float(fade_from),
+                               float(fade_time), float(dt), ticks, coupled.n_sub, coupled.h, ts, tp)
         if out[_hk.D_STATUS] != 0:
             raise InvalidConfiguration(f"master state diverged at tick {int(out[_hk.D_TICK])} of {ticks} "
                                        "(hand-device coupling); state left unchanged")
-        device.advance_clock(ticks * dt)
+        device.commit_coupling(coupled.state, ticks * dt)
         means = out[:_hk.D_WORK] / ticks
         if tank is None:
             return HandDrive(means[_hk.D_FH:_hk.D_FH + 6], means[_hk.D_FM:_hk.D_FM + 6], float(out[_hk.D_WORK]),

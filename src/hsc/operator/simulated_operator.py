@@ -31,8 +31,9 @@ import numpy as np
 from hsc.conditions import Condition
 from hsc.control.controller import Command
 from hsc.control.status import Mode
+from hsc.devices.master_dynamics import MasterDevice
+from hsc.devices.profiles import DeviceProfile
 from hsc.errors import InvalidConfiguration, InvalidParameter
-from hsc.master import DeviceProfile, MasterDevice
 from hsc.operator._vectors import norm as _norm
 from hsc.operator.clutch import FORCE_FADE_IN, Clutch
 from hsc.operator.hand import Hand, HandDrive

@@ -19,8 +19,8 @@ from typing import NamedTuple
 import numpy as np
 
 from hsc.conditions import Condition
+from hsc.devices.master_dynamics import kernel_so3_log as so3_log
 from hsc.errors import InvalidParameter
-from hsc.master import so3_log
 from hsc.operator._vectors import norm as _norm
 from hsc.operator.population import Skill
 from hsc.operator.subject import SubjectProfile

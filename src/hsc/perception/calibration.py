@@ -26,7 +26,6 @@ Pixel convention: OpenCV's and ROS's, pixel centres at integers, so the image sp
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from hsc.errors import InvalidParameter
+from hsc.geometry import pose_matrix
 from hsc.validation import finite_number
 from hsc.vision import CameraIntrinsics
 
@@ -285,12 +285,4 @@ def pose_from_xyz_rpy(xyz: Any, rpy: Any, what: str = "pose") -> np.ndarray:
         if not isinstance(vec, list | tuple) or len(vec) != 3:
             raise InvalidParameter(f"{what}: {name} must be 3 numbers, got {vec!r}")
         values.append([finite_number(v, f"{what}: {name}") for v in vec])
-    (x, y, z), (roll, pitch, yaw) = values
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), \
-        math.sin(yaw)
-    T = np.eye(4)
-    T[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                 [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                 [-sp, cp * sr, cp * cr]]
-    T[:3, 3] = [x, y, z]
-    return T
+    return pose_matrix(np.array(values[0]), np.array(values[1]))

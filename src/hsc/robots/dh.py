@@ -60,18 +60,6 @@ def dh_chain(rows: list[DHRow], q: np.ndarray, T_last_flange: np.ndarray | None 
     return T
 
 
-def rpy_from_matrix(R: np.ndarray) -> tuple[float, float, float]:
-    """URDF roll-pitch-yaw (R = Rz(yaw) Ry(pitch) Rx(roll)) of a rotation matrix."""
-    pitch = float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))
-    if abs(np.cos(pitch)) > 1e-9:
-        roll = float(np.arctan2(R[2, 1], R[2, 2]))
-        yaw = float(np.arctan2(R[1, 0], R[0, 0]))
-    else:  # gimbal lock: put everything in yaw
-        roll = 0.0
-        yaw = float(np.arctan2(-R[0, 1], R[1, 1]))
-    return roll, pitch, yaw
-
-
 def joint_origins_from_dh(rows: list[DHRow]) -> list[np.ndarray]:
     """URDF joint origins (4x4, parent link -> joint frame) for a DH chain.
 

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hsc.robots.dh import DHRow, homogeneous, joint_origins_from_dh, last_fixed_part, rpy_from_matrix
+from hsc.geometry import matrix_to_rpy
+from hsc.robots.dh import DHRow, homogeneous, joint_origins_from_dh, last_fixed_part
 
 DEG = math.pi / 180.0
 
@@ -109,7 +110,7 @@ def _fmt(values: tuple[float, ...] | np.ndarray) -> str:
 
 
 def _origin(parent: ET.Element, T: np.ndarray) -> None:
-    ET.SubElement(parent, "origin", xyz=_fmt(T[:3, 3]), rpy=_fmt(rpy_from_matrix(T[:3, :3])))
+    ET.SubElement(parent, "origin", xyz=_fmt(T[:3, 3]), rpy=_fmt(matrix_to_rpy(T[:3, :3])))
 
 
 def _add_collision(link: ET.Element, shape: Cylinder | Box) -> None:
@@ -128,7 +129,7 @@ def _add_collision(link: ET.Element, shape: Cylinder | Box) -> None:
     x = np.cross(helper, z)
     x /= np.linalg.norm(x)
     R = np.column_stack([x, np.cross(z, x), z])
-    ET.SubElement(collision, "origin", xyz=_fmt((start + end) / 2), rpy=_fmt(rpy_from_matrix(R)))
+    ET.SubElement(collision, "origin", xyz=_fmt((start + end) / 2), rpy=_fmt(matrix_to_rpy(R)))
     geometry = ET.SubElement(collision, "geometry")
     ET.SubElement(geometry, "cylinder", radius=f"{shape.radius:.12g}", length=f"{length:.12g}")
 

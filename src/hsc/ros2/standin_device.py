@@ -35,9 +35,9 @@ from hsc.conditions import Condition
 from hsc.control.controller import Command
 from hsc.control.interface_map import interface_map
 from hsc.control.status import ControlStatus, Mode
+from hsc.devices.master_dynamics import MasterDevice
 from hsc.devices.sim_master import SimulatedMaster
 from hsc.errors import InvalidParameter
-from hsc.master import MasterDevice
 from hsc.ros2.node import RosNode, qos_command, qos_latched, qos_state, quaternion_matrix
 from hsc.sim.config import SimRates
 from hsc.system import DualArmSystem

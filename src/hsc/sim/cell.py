@@ -22,9 +22,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hsc.devices.master_dynamics import MasterDevice
+from hsc.devices.profiles import DeviceProfile
 from hsc.devices.sim_master import SimulatedMaster
 from hsc.devices.sim_robot import PlantArm, PlantHub, PlantObjects
-from hsc.master import DeviceProfile, MasterDevice
 from hsc.sim.config import SimRates
 from hsc.sim.plant import Plant, PlantState
 from hsc.system import DualArmSystem

@@ -34,9 +34,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from hsc.devices.master_dynamics import MasterDevice
+from hsc.devices.profiles import DeviceProfile
 from hsc.errors import InvalidConfiguration
-from hsc.master import DeviceProfile, MasterDevice, finite_vector, so3_exp, so3_log
-from hsc.validation import require_positive, require_range
+from hsc.geometry import so3_exp, so3_log
+from hsc.validation import finite_vector, require_positive, require_range
 
 __all__ = ["HandleMapping", "HandlePose", "quaternion_to_matrix", "displacement_from_pose"]
 

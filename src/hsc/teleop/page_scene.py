@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import viser
 
-from hsc.master import so3_exp
+from hsc.geometry import so3_exp
 from hsc.teleop.geometry import geom_poses, proximity_colours, scene_geoms
 from hsc.teleop.mapping import matrix_to_quaternion
 from hsc.teleop.session import TeleopSession

@@ -39,9 +39,9 @@ import numpy as np
 from hsc.conditions import Condition
 from hsc.control.controller import Command, SharedController
 from hsc.control.status import Mode
+from hsc.devices.master_dynamics import MasterDevice
 from hsc.errors import HscError, LayoutError
 from hsc.loop import ClosedLoop, LoopConfig
-from hsc.master import MasterDevice
 from hsc.operator.clutch import FORCE_FADE_IN
 from hsc.operator.simulated_operator import SimulatedOperator
 from hsc.params import SystemParams

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from hsc.conditions import Condition
+from hsc.devices.profiles import DeviceProfile
 from hsc.errors import InvalidConfiguration
-from hsc.master import DeviceProfile
 from hsc.params import SystemParams
 from hsc.teleop.arbiter import HandleArbiter
 from hsc.teleop.mapping import HandlePose

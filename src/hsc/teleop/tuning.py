@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
+from hsc.devices.profiles import DeviceProfile
 from hsc.errors import HscError, InvalidParameter
-from hsc.master import DeviceProfile
 from hsc.params import Range, SystemParams, parameter_range
 
 __all__ = ["FORCE_CAP_KEY", "TUNABLES", "Tunable", "Tuning", "TuningResult"]

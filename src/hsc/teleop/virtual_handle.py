@@ -17,9 +17,11 @@ import math
 
 import numpy as np
 
-from hsc.devices._validate import axis_mask, clipped_wrench
+from hsc.devices._validate import axis_mask
 from hsc.devices.base import DeviceSample
-from hsc.master import DeviceProfile, MasterDevice
+from hsc.devices.master_dynamics import MasterDevice
+from hsc.devices.profiles import DeviceProfile
+from hsc.devices.saturation import clipped_wrench
 from hsc.teleop.mapping import HandleMapping, HandlePose
 
 __all__ = ["VirtualHandle"]

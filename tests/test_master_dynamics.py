@@ -1,4 +1,4 @@
-"""Simulated haptic master (hsc.master): eq 2 dynamics, passivity, walls, saturation, locks."""
+"""Simulated haptic master (hsc.devices.master_dynamics): eq 2 dynamics, passivity, walls, saturation, locks."""
 
 from __future__ import annotations
 
@@ -9,18 +9,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from hsc.devices.master_dynamics import MasterDevice, MasterParams
+from hsc.devices.master_dynamics import kernel_so3_exp as so3_exp
+from hsc.devices.master_dynamics import kernel_so3_log as so3_log
+from hsc.devices.profiles import DEVICE_PROFILES
 from hsc.errors import InvalidConfiguration, InvalidParameter
-from hsc.master import (
-    DEFAULT_DEVICE,
-    DEVICE_PROFILES,
-    DeviceProfile,
-    MasterDevice,
-    MasterParams,
-    device_profile,
-    saturate_wrench,
-    so3_exp,
-    so3_log,
-)
 
 SMALL_WRENCH = np.array([0.02, -0.01, 0.015, 1e-4, -2e-4, 5e-5])  # [N, N m] stays inside
 
@@ -129,32 +122,6 @@ def test_walls_never_pull() -> None:
     assert device.wall_wrench()[0] == pytest.approx(-0.01 * device.profile.wall_stiffness)
 
 
-def test_saturation_clamps_per_axis() -> None:
-    prof = device_profile("sigma.7")
-    wrench = np.array([20.0, -3.0, -50.0, 0.5, -0.1, -1.0])
-    clamped = saturate_wrench(wrench, prof)
-    np.testing.assert_allclose(clamped, [12.0, -3.0, -12.0, 0.2, -0.1, -0.2])
-    assert wrench[0] == 20.0  # input untouched
-    np.testing.assert_allclose(saturate_wrench([math.inf, 0, 0, 0, 0, -math.inf], prof),
-                               [12.0, 0, 0, 0, 0, -0.2])
-    assert np.all(saturate_wrench(wrench, device_profile("touch"))[3:] == 0.0)
-    with pytest.raises(InvalidConfiguration):
-        saturate_wrench([math.nan, 0, 0, 0, 0, 0], prof)
-    with pytest.raises(InvalidConfiguration):
-        saturate_wrench(np.zeros(5), prof)
-
-
-@settings(max_examples=100, deadline=None)
-@given(st.lists(st.floats(-1e6, 1e6), min_size=6, max_size=6))
-def test_saturation_property(values: list[float]) -> None:
-    prof = DeviceProfile()
-    clamped = saturate_wrench(np.array(values), prof)
-    assert np.all(np.abs(clamped[:3]) <= prof.max_force)
-    assert np.all(np.abs(clamped[3:]) <= prof.max_torque)
-    inside = np.abs(values) <= np.array([prof.max_force] * 3 + [prof.max_torque] * 3)
-    np.testing.assert_array_equal(clamped[inside], np.array(values)[inside])
-
-
 def test_control_force_is_saturated_in_step() -> None:
     device = MasterDevice()
     result = device.step(np.array([100.0, 0, 0, 0, 0, -5.0]), np.zeros(6))
@@ -258,40 +225,6 @@ def test_so3_log_inverts_exp(axis: tuple[float, float, float], angle: float) -> 
     np.testing.assert_allclose(so3_exp(so3_log(so3_exp(r))), so3_exp(r), atol=1e-9)
     if angle < math.pi - 1e-6:
         np.testing.assert_allclose(so3_log(so3_exp(r)), r, atol=1e-8)
-
-
-def test_registry_and_default_profile() -> None:
-    assert DEFAULT_DEVICE == "virtuose6d-desktop"
-    default = device_profile(DEFAULT_DEVICE)
-    assert default == DeviceProfile()
-    assert (default.max_force, default.max_torque, default.rate_hz) == (10.0, 1.0, 1000.0)
-    assert set(DEVICE_PROFILES) == {"virtuose6d-desktop", "omega.6", "sigma.7", "lambda.7",
-                                    "touch", "phantom-desktop"}
-    assert device_profile("Sigma.7").max_torque == 0.2
-    assert not device_profile("phantom-desktop").renders_torque
-    assert device_profile("lambda.7").workspace_radius == 0.1125
-    with pytest.raises(TypeError):
-        DEVICE_PROFILES["mine"] = default  # type: ignore[index]
-
-
-def test_unknown_device_lists_valid_names() -> None:
-    with pytest.raises(InvalidParameter) as info:
-        device_profile("falcon")
-    for name in DEVICE_PROFILES:
-        assert name in str(info.value)
-    with pytest.raises(InvalidParameter):
-        MasterDevice("falcon")
-
-
-@pytest.mark.parametrize("kwargs", [
-    dict(max_force=0.0), dict(max_torque=-0.1), dict(workspace_radius=math.nan),
-    dict(rotation_limit=0.0), dict(rotation_limit=3.0), dict(wall_stiffness=-1.0),
-    dict(wall_damping=-1.0), dict(rotation_wall_stiffness=0.0), dict(rate_hz=0.0),
-    dict(name=""),
-])
-def test_invalid_profiles_raise(kwargs: dict) -> None:
-    with pytest.raises(InvalidParameter, match="DeviceProfile"):
-        DeviceProfile(**kwargs)
 
 
 @pytest.mark.parametrize("kwargs", [dict(mass=0.0), dict(inertia=-1.0),

@@ -1,13 +1,14 @@
-"""Compiled inner loop of :meth:`hsc.master.MasterDevice.step` (the maths is documented there).
+"""Compiled inner loop of :meth:`hsc.devices.master_dynamics.MasterDevice.step` (the maths is documented there).
 
 One call integrates all substeps of a master step: lock spring-damper, per-axis actuator
 saturation, workspace / rotation walls, the semi-implicit Euler update with implicit viscous
 friction, the SO(3) exponential with one Newton re-orthonormalisation, and the port-work sums.
 It reproduces the former NumPy loop operation by operation, so both agree to rounding.
 
-Layouts (flat float arrays, so that a call unboxes few arguments):
+Layouts (flat float arrays, so that a call unboxes few arguments), declared here once and used by
+every module that reads them (the device, the hand kernel that couples to it):
 
-- state ``x`` (18,): position (3,), R_W_handle row-major (9,), twist (6,);
+- state ``x`` (STATE_SIZE,): position (3,), R_W_handle row-major (9,), twist (6,) at the ``X_*`` offsets;
 - parameters ``prm`` (PRM_SIZE,): see the ``P_*`` offsets below; rebuilt by the device whenever
   its locks change;
 - result (OUT_SIZE,): new state (18,), pose (6,), twist (6,), rendered, lock and wall wrenches
@@ -25,6 +26,12 @@ import numpy as np
 from numba import njit
 
 _jit = njit(cache=True, nogil=True)
+
+# state offsets
+X_POSITION = 0  # (3,) [m]
+X_ROTATION = 3  # (9,) R_W_handle row-major
+X_TWIST = 12  # (6,) [m/s, rad/s]
+STATE_SIZE = 18
 
 # parameter offsets
 P_MASS = 0  # (6,) diagonal of M_m
@@ -47,7 +54,7 @@ P_MAX_STATE = 56
 PRM_SIZE = 57
 
 # result offsets
-O_STATE = 0
+O_STATE = 0  # (STATE_SIZE,) the new state
 O_POSE = 18
 O_TWIST = 24
 O_RENDERED = 30
@@ -60,6 +67,33 @@ O_CUE_WORK = 51
 O_DAMPING_WORK = 52
 OUT_SIZE = 53
 
+
+
+def pack_params(mass, damping, caps, lock_mask, lock_K, lock_D, anchor_p, anchor_R, profile, max_state):
+    """The parameter vector (PRM_SIZE,) of a device: diagonals of M_m and B_m (6,), per-axis caps (6,),
+    the locks (mask, K, D (6,) each, anchor position (3,) and rotation (3, 3)), the profile's walls
+    (a DeviceProfile) and the divergence bound [m, m/s, rad/s]. Plain Python: run when locks change."""
+    prm = np.zeros(PRM_SIZE)
+    prm[P_MASS:P_MASS + 6] = mass
+    prm[P_DAMPING:P_DAMPING + 6] = damping
+    prm[P_CAP:P_CAP + 6] = caps
+    prm[P_LOCK_MASK:P_LOCK_MASK + 6] = lock_mask
+    prm[P_LOCK_K:P_LOCK_K + 6] = lock_K
+    prm[P_LOCK_D:P_LOCK_D + 6] = lock_D
+    prm[P_ANCHOR_P:P_ANCHOR_P + 3] = anchor_p
+    prm[P_ANCHOR_R:P_ANCHOR_R + 9] = np.ravel(anchor_R)
+    prm[P_ANY_LOCK] = float(np.any(lock_mask))
+    prm[P_RADIUS] = profile.workspace_radius
+    prm[P_WALL_K] = profile.wall_stiffness
+    prm[P_WALL_D] = profile.wall_damping
+    prm[P_ROT_LIMIT] = profile.rotation_limit
+    prm[P_COS_ROT_LIMIT] = math.cos(profile.rotation_limit)
+    prm[P_ROT_WALL_K] = profile.rotation_wall_stiffness
+    prm[P_ROT_WALL_D] = profile.rotation_wall_damping
+    prm[P_MAX_STATE] = max_state
+    return prm
+
+
 STATUS_OK = 0
 STATUS_DIVERGED = 1  # |u| or |x| beyond MAX_STATE (or NaN)
 STATUS_WORK_OVERFLOW = 2  # port work not finite
@@ -68,7 +102,7 @@ STATUS_BAD_INPUT = 3  # a non-finite entry in f_m or f_h
 
 @_jit
 def so3_log_flat(R, out, o):
-    """Rotation vector of the row-major 3x3 ``R`` (9,) into ``out[o:o+3]`` (as hsc.master.so3_log)."""
+    """Rotation vector of the row-major 3x3 ``R`` (9,) into ``out[o:o+3]`` (as master_dynamics.kernel_so3_log)."""
     cos_theta = 0.5 * (R[0] + R[4] + R[8] - 1.0)
     if cos_theta > 1.0:
         cos_theta = 1.0
@@ -106,8 +140,8 @@ def so3_log_flat(R, out, o):
 
 
 @_jit
-def _so3_exp_flat(r0, r1, r2, E):
-    """Rodrigues' formula into the row-major ``E`` (9,) (as hsc.master.so3_exp)."""
+def so3_exp_flat(r0, r1, r2, E):
+    """Rodrigues' formula into the row-major ``E`` (9,) (as master_dynamics.kernel_so3_exp)."""
     theta = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
     if theta < 1e-8:
         a = 1.0
@@ -167,11 +201,11 @@ def master_step(x, f_m, f_h, h, n_sub, prm):
     R = np.empty(9)
     u = np.empty(6)
     for i in range(3):
-        p[i] = x[i]
+        p[i] = x[X_POSITION + i]
     for i in range(9):
-        R[i] = x[3 + i]
+        R[i] = x[X_ROTATION + i]
     for i in range(6):
-        u[i] = x[12 + i]
+        u[i] = x[X_TWIST + i]
     lock = np.zeros(6)
     rendered = np.zeros(6)
     wall = np.zeros(6)
@@ -229,7 +263,7 @@ def master_step(x, f_m, f_h, h, n_sub, prm):
             if not abs(p[i]) <= max_state:
                 out[O_STATUS] = STATUS_DIVERGED
                 return out
-        _so3_exp_flat(h * u[3], h * u[4], h * u[5], E)
+        so3_exp_flat(h * u[3], h * u[4], h * u[5], E)
         mat3_product(E, R, Rn, False)  # Rn = E @ R
         for i in range(3):  # G = 1.5 I - (0.5 Rn^T) @ Rn
             for k in range(3):
@@ -257,13 +291,13 @@ def master_step(x, f_m, f_h, h, n_sub, prm):
         out[O_STATUS] = STATUS_WORK_OVERFLOW
         return out
     for i in range(3):
-        out[O_STATE + i] = p[i]
+        out[O_STATE + X_POSITION + i] = p[i]
         out[O_POSE + i] = p[i]
     for i in range(9):
-        out[O_STATE + 3 + i] = R[i]
+        out[O_STATE + X_ROTATION + i] = R[i]
     so3_log_flat(R, out, O_POSE + 3)
     for i in range(6):
-        out[O_STATE + 12 + i] = u[i]
+        out[O_STATE + X_TWIST + i] = u[i]
         out[O_TWIST + i] = u[i]
         out[O_RENDERED + i] = rendered[i]
         out[O_LOCK + i] = lock[i]
@@ -279,8 +313,8 @@ def master_step(x, f_m, f_h, h, n_sub, prm):
 @_jit
 def potential_energy(x, prm):
     """Energy [J] of the walls and lock springs at state ``x`` (as MasterDevice.potential_energy)."""
-    p0, p1, p2 = x[0], x[1], x[2]
-    R = x[3:12]
+    p0, p1, p2 = x[X_POSITION], x[X_POSITION + 1], x[X_POSITION + 2]
+    R = x[X_ROTATION:X_ROTATION + 9]
     r = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
     depth = r - prm[P_RADIUS]
     depth = depth if depth > 0.0 else 0.0
@@ -289,7 +323,7 @@ def potential_energy(x, prm):
     angle_depth = math.sqrt(rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2]) - prm[P_ROT_LIMIT]
     angle_depth = angle_depth if angle_depth > 0.0 else 0.0
     err = np.empty(6)
-    _lock_error(x, R, prm, err, np.empty(9))
+    _lock_error(x[X_POSITION:X_POSITION + 3], R, prm, err, np.empty(9))
     lock = 0.0
     for i in range(6):
         e = err[i] * prm[P_LOCK_MASK + i]

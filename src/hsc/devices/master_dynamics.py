@@ -1,4 +1,4 @@
-"""Simulated 6-DoF haptic master (paper eq 2), device profiles, force limits and axis locks.
+"""The simulated 6-DoF haptic master (paper eq 2): its handle dynamics, end-stop walls and axis locks.
 
 The master is the gravity-compensated mechanical system of eq 2,
 
@@ -31,147 +31,40 @@ implicitly: ``u1 = (M u0 + h f(x0, u0)) / (M + h B)``, then ``x1 = x0 (+) h u1``
 power evaluated at ``u1`` this gives the discrete passivity inequality
 ``KE1 - KE0 <= h (f_m + f_h)^T u1`` exactly (in free space). A step longer than the walls' and
 locks' stability bound is split into equal substeps. The substep loop runs compiled
-(:mod:`hsc._master_kernels`); the NumPy helpers below (walls, locks) evaluate the same
-expressions for the state queries.
+(:mod:`hsc.devices._master_dynamics_kernel`, which declares the state and parameter layouts); the
+NumPy helpers below (walls, locks) evaluate the same expressions for the state queries. The device
+owns its state: a compiled hand coupled to it gets copies (:meth:`MasterDevice.coupling`) and hands
+the new state back (:meth:`MasterDevice.commit_coupling`). Limits: the device's
+:class:`~hsc.devices.profiles.DeviceProfile`; its HapticDevice seam: :mod:`hsc.devices.sim_master`.
 """
 
 from __future__ import annotations
 
 import math
-import types
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from hsc import _master_kernels as _mk
+from hsc.devices import _master_dynamics_kernel as _mk
+from hsc.devices.profiles import DEFAULT_DEVICE, DeviceProfile, device_profile
+from hsc.devices.saturation import wrench_caps
 from hsc.errors import InvalidConfiguration, InvalidParameter
-from hsc.validation import require_positive, require_range
+from hsc.validation import finite_vector, require_positive
+
+__all__ = ["MAX_STATE", "MAX_SUBSTEPS", "KernelCoupling", "MasterDevice", "MasterParams", "MasterStep",
+           "MasterTrajectory", "kernel_so3_exp", "kernel_so3_log"]
 
 MAX_SUBSTEPS = 10_000  # per call of MasterDevice.step
 MAX_STATE = 1.0e6  # [m, m/s, rad/s] a step that would exceed this raises (divergence guard)
 _STABILITY_FRACTION = 0.25  # substep length as a fraction of the explicit stability bound
 
 
-def _require_nonnegative(owner: str, name: str, value: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-        raise InvalidParameter(f"{owner}.{name} must be a finite number >= 0, got {value!r}")
-
-
-@dataclass(frozen=True)
-class DeviceProfile:
-    """Limits of one haptic device. The defaults are the Haption Virtuose 6D Desktop.
-
-    No public datasheet of the Virtuose 6D Desktop was found: the 10 N / 1 N m caps are those
-    an open ROS 2 stack applies to it. The 0.06 m workspace radius, the wall stiffness/damping
-    and the rotation limit are this project's assumptions (a desktop-sized device), not
-    measurements. The rotation limit and rotational walls of the other profiles are the same
-    assumptions; CHAI3D declares none.
-    """
-
-    name: str = "virtuose6d-desktop"
-    max_force: float = 10.0  # [N] per translational axis
-    max_torque: float = 1.0  # [N m] per rotational axis; 0 = the device renders no torque
-    workspace_radius: float = 0.06  # [m] translational workspace sphere around the centre
-    rotation_limit: float = 0.6  # [rad] largest handle rotation from its centred orientation
-    wall_stiffness: float = 2000.0  # [N/m]
-    wall_damping: float = 10.0  # [N s/m]
-    rotation_wall_stiffness: float = 5.0  # [N m/rad]
-    rotation_wall_damping: float = 0.05  # [N m s/rad]
-    rate_hz: float = 1000.0  # [Hz] device servo loop
-
-    def __post_init__(self) -> None:
-        owner = "DeviceProfile"
-        if not (isinstance(self.name, str) and self.name.strip()):
-            raise InvalidParameter(f"{owner}.name must be a non-empty string, got {self.name!r}")
-        require_positive(owner, "max_force", self.max_force)
-        _require_nonnegative(owner, "max_torque", self.max_torque)
-        require_positive(owner, "workspace_radius", self.workspace_radius)
-        require_positive(owner, "rotation_limit", self.rotation_limit)
-        # headroom below pi, where the rotation vector wraps and the wall normal would flip
-        require_range(owner, "rotation_limit", self.rotation_limit, 0.0, 2.5)
-        require_positive(owner, "wall_stiffness", self.wall_stiffness)
-        _require_nonnegative(owner, "wall_damping", self.wall_damping)
-        require_positive(owner, "rotation_wall_stiffness", self.rotation_wall_stiffness)
-        _require_nonnegative(owner, "rotation_wall_damping", self.rotation_wall_damping)
-        require_positive(owner, "rate_hz", self.rate_hz)
-
-    @property
-    def renders_torque(self) -> bool:
-        return self.max_torque > 0.0
-
-    @property
-    def dt(self) -> float:
-        """Servo period [s]."""
-        return 1.0 / self.rate_hz
-
-
-# Force Dimension / 3D Systems rows: the rendering limits declared in CHAI3D's device classes
-# (max force, max torque, stiffness, damping, workspace radius), not manufacturer datasheets.
-DEVICE_PROFILES: types.MappingProxyType[str, DeviceProfile] = types.MappingProxyType({
-    "virtuose6d-desktop": DeviceProfile(),
-    "omega.6": DeviceProfile("omega.6", 12.0, 0.0, 0.075, wall_stiffness=5000.0,
-                             wall_damping=30.0),
-    "sigma.7": DeviceProfile("sigma.7", 12.0, 0.2, 0.075, wall_stiffness=4000.0,
-                             wall_damping=30.0),
-    "lambda.7": DeviceProfile("lambda.7", 12.0, 0.2, 0.1125, wall_stiffness=8000.0,
-                              wall_damping=30.0),
-    "touch": DeviceProfile("touch", 3.3, 0.0, 0.075, wall_stiffness=400.0, wall_damping=4.0),
-    "phantom-desktop": DeviceProfile("phantom-desktop", 7.9, 0.0, 0.10, wall_stiffness=1000.0,
-                                     wall_damping=5.0),
-})
-DEFAULT_DEVICE = "virtuose6d-desktop"
-
-
-def device_profile(name: str) -> DeviceProfile:
-    """The registered profile ``name`` (case-insensitive); InvalidParameter lists valid names."""
-    key = name.strip().lower() if isinstance(name, str) else name
-    if key not in DEVICE_PROFILES:
-        raise InvalidParameter(f"unknown haptic device {name!r}; valid: "
-                               f"{', '.join(DEVICE_PROFILES)}")
-    return DEVICE_PROFILES[key]
-
-
-def finite_vector(value: object, size: int, what: str) -> np.ndarray:
-    """``value`` as a finite float (size,) array (a copy), or InvalidConfiguration naming ``what``."""
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidConfiguration(f"{what} must be {size} numbers: {exc}") from exc
-    if array.shape != (size,):
-        raise InvalidConfiguration(f"{what} must have shape ({size},), got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise InvalidConfiguration(f"{what} has non-finite entries: {array}")
-    return array
-
-
 def _kernel_ready(value: object) -> bool:
-    """True for a contiguous float64 (6,) array, which the step kernel takes as it is (it checks
-    finiteness itself); anything else goes through :func:`finite_vector`."""
+    """A contiguous float64 (6,) array, which the step kernel takes as it is (it checks finiteness)."""
     return (type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (6,)
             and value.flags.c_contiguous)
-
-
-def saturate_wrench(f: np.ndarray, profile: DeviceProfile) -> np.ndarray:
-    """Per-axis clamp of a wrench (6,): force to +-max_force [N], torque to +-max_torque [N m].
-
-    Infinite entries clamp to the cap; NaN raises InvalidConfiguration.
-    """
-    try:
-        f = np.array(f, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidConfiguration(f"wrench must be 6 numbers: {exc}") from exc
-    if f.shape != (6,) or np.any(np.isnan(f)):
-        raise InvalidConfiguration(f"wrench must be 6 numbers without NaN, got {f!r}")
-    return _clip_wrench(f, profile)
-
-
-def _clip_wrench(f: np.ndarray, profile: DeviceProfile) -> np.ndarray:
-    cap = profile.max_force
-    cap_t = profile.max_torque
-    upper = np.array([cap, cap, cap, cap_t, cap_t, cap_t])
-    return np.clip(f, -upper, upper)
 
 
 @dataclass(frozen=True)
@@ -196,21 +89,31 @@ class MasterParams:
         return np.array([self.damping_linear] * 3 + [self.damping_angular] * 3)
 
 
-def so3_exp(r: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) of a rotation vector (3,) [rad] (Rodrigues; compiled, as the device loop)."""
+def kernel_so3_exp(r: np.ndarray) -> np.ndarray:
+    """:func:`hsc.geometry.so3_exp` bit for bit as the compiled device loop computes it, for models
+    coupled to that loop (the participant's hand: its trials stay bit-identical)."""
     E = np.empty(9)
-    _mk._so3_exp_flat(float(r[0]), float(r[1]), float(r[2]), E)
+    _mk.so3_exp_flat(float(r[0]), float(r[1]), float(r[2]), E)
     return E.reshape(3, 3)
 
 
-def so3_log(R: np.ndarray) -> np.ndarray:
-    """Rotation vector (3,) [rad], angle in [0, pi], of a rotation matrix (3, 3).
-
-    atan2 of the skew and symmetric parts (accurate near 0 and near pi, unlike acos); near pi
-    the axis comes from the symmetric part (1 - cos t) n n^T. Compiled (hsc._master_kernels)."""
+def kernel_so3_log(R: np.ndarray) -> np.ndarray:
+    """:func:`hsc.geometry.so3_log` bit for bit as the compiled device loop computes it (see
+    :func:`kernel_so3_exp`): atan2 of the skew and symmetric parts, near pi the axis from (1 - cos t) n n^T."""
     out = np.empty(3)
     _mk.so3_log_flat(np.ascontiguousarray(R, dtype=float).reshape(9), out, 0)
     return out
+
+
+class KernelCoupling(NamedTuple):
+    """Copies of a device's kernel state for compiled code coupling a hand to eq 2 (layouts in
+    hsc.devices._master_dynamics_kernel): it may overwrite ``state`` and hands it back."""
+
+    state: np.ndarray  # (STATE_SIZE,)
+    params: np.ndarray  # (PRM_SIZE,) locks, walls, caps
+    n_sub: int  # substeps per device step of dt
+    h: float  # [s] substep length
+    time: float  # [s] the device clock
 
 
 class MasterStep(NamedTuple):
@@ -257,7 +160,7 @@ class MasterDevice:
         self._lock_D = np.zeros(6)  # [N s/m | N m s/rad]
         self._anchor_p = np.zeros(3)
         self._anchor_R = np.eye(3)
-        self._x = np.zeros(18)  # state: position (3,), R row-major (9,), twist (6,)
+        self._x = np.zeros(_mk.STATE_SIZE)  # state: position (3,), R row-major (9,), twist (6,)
         self._default_dt = self._profile.dt
         self._locks_changed()
         self.reset()
@@ -283,7 +186,7 @@ class MasterDevice:
         if rotation is None:
             R = np.eye(3)
         elif np.ndim(rotation) == 1:
-            R = so3_exp(finite_vector(rotation, 3, "rotation vector"))
+            R = kernel_so3_exp(finite_vector(rotation, 3, "rotation vector"))
         else:
             R = np.array(rotation, dtype=float)
             if (R.shape != (3, 3) or not np.all(np.isfinite(R))
@@ -297,15 +200,15 @@ class MasterDevice:
     # views of the state vector (the step kernel's layout)
     @property
     def _p(self) -> np.ndarray:
-        return self._x[0:3]
+        return self._x[_mk.X_POSITION:_mk.X_POSITION + 3]
 
     @property
     def _R(self) -> np.ndarray:
-        return self._x[3:12].reshape(3, 3)
+        return self._x[_mk.X_ROTATION:_mk.X_ROTATION + 9].reshape(3, 3)
 
     @property
     def _u(self) -> np.ndarray:
-        return self._x[12:18]
+        return self._x[_mk.X_TWIST:_mk.X_TWIST + 6]
 
     @property
     def position(self) -> np.ndarray:
@@ -320,14 +223,14 @@ class MasterDevice:
     @property
     def rotation_vector(self) -> np.ndarray:
         """Rotation vector (3,) [rad] of R_W_handle."""
-        return so3_log(self._R)
+        return kernel_so3_log(self._R)
 
     @property
     def pose(self) -> np.ndarray:
         """x_m (6,): position [m] and rotation vector [rad] (note d/dt of the latter != omega)."""
         pose = np.empty(6)
-        pose[:3] = self._x[0:3]
-        _mk.so3_log_flat(self._x[3:12], pose, 3)  # compiled so3_log
+        pose[:3] = self._p
+        _mk.so3_log_flat(self._x[_mk.X_ROTATION:_mk.X_ROTATION + 9], pose, 3)  # kernel_so3_log
         return pose
 
     @property
@@ -345,7 +248,7 @@ class MasterDevice:
 
     def kinetic_energy(self) -> float:
         """p_m^T M_m^-1 p_m / 2 = u^T M_m u / 2 [J] (first term of eq 18; M_m diagonal)."""
-        u = self._x[12:18]
+        u = self._u
         return 0.5 * float((u * self._M) @ u)
 
     def potential_energy(self) -> float:
@@ -397,26 +300,8 @@ class MasterDevice:
         """Recompute the substep bound and the kernel's parameter vector."""
         self._max_substep = self._stable_substep()
         self._substeps_for: tuple[float, int, float] | None = None  # (dt, n_sub, h) of the last step
-        prof = self.profile
-        prm = np.zeros(_mk.PRM_SIZE)
-        prm[_mk.P_MASS:_mk.P_MASS + 6] = self._M
-        prm[_mk.P_DAMPING:_mk.P_DAMPING + 6] = self._B
-        prm[_mk.P_CAP:_mk.P_CAP + 6] = [prof.max_force] * 3 + [prof.max_torque] * 3
-        prm[_mk.P_LOCK_MASK:_mk.P_LOCK_MASK + 6] = self._lock_mask
-        prm[_mk.P_LOCK_K:_mk.P_LOCK_K + 6] = self._lock_K
-        prm[_mk.P_LOCK_D:_mk.P_LOCK_D + 6] = self._lock_D
-        prm[_mk.P_ANCHOR_P:_mk.P_ANCHOR_P + 3] = self._anchor_p
-        prm[_mk.P_ANCHOR_R:_mk.P_ANCHOR_R + 9] = self._anchor_R.ravel()
-        prm[_mk.P_ANY_LOCK] = float(np.any(self._lock_mask))
-        prm[_mk.P_RADIUS] = prof.workspace_radius
-        prm[_mk.P_WALL_K] = prof.wall_stiffness
-        prm[_mk.P_WALL_D] = prof.wall_damping
-        prm[_mk.P_ROT_LIMIT] = prof.rotation_limit
-        prm[_mk.P_COS_ROT_LIMIT] = math.cos(prof.rotation_limit)
-        prm[_mk.P_ROT_WALL_K] = prof.rotation_wall_stiffness
-        prm[_mk.P_ROT_WALL_D] = prof.rotation_wall_damping
-        prm[_mk.P_MAX_STATE] = MAX_STATE
-        self._prm = prm
+        self._prm = _mk.pack_params(self._M, self._B, wrench_caps(self.profile), self._lock_mask, self._lock_K,
+                                    self._lock_D, self._anchor_p, self._anchor_R, self.profile, MAX_STATE)
 
     @property
     def locked_axes(self) -> np.ndarray:
@@ -451,7 +336,7 @@ class MasterDevice:
         return array
 
     def _lock_error(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
-        return np.concatenate([p - self._anchor_p, so3_log(R @ self._anchor_R.T)])
+        return np.concatenate([p - self._anchor_p, kernel_so3_log(R @ self._anchor_R.T)])
 
     def _lock_wrench(self, p: np.ndarray, R: np.ndarray, u: np.ndarray) -> np.ndarray:
         if not np.any(self._lock_mask):
@@ -469,7 +354,7 @@ class MasterDevice:
             wrench[:3] = -max(0.0, push) * n
         cos_angle = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
         if cos_angle < math.cos(prof.rotation_limit):  # cheap test before the log
-            rv = so3_log(R)
+            rv = kernel_so3_log(R)
             angle = float(np.linalg.norm(rv))
             n = rv / angle  # d(angle)/dt = n . omega
             push = prof.rotation_wall_stiffness * max(0.0, angle - prof.rotation_limit)
@@ -528,7 +413,7 @@ class MasterDevice:
                 raise InvalidConfiguration("master port work would overflow; inputs too large")
             raise InvalidConfiguration(f"master state diverged (|u| or |x| > {MAX_STATE:g}); "
                                        "inputs too large, state left unchanged")
-        self._x = out[_mk.O_STATE:_mk.O_STATE + 18]
+        self._x = out[_mk.O_STATE:_mk.O_STATE + _mk.STATE_SIZE]
         self.time += dt
         return MasterStep(out[_mk.O_POSE:_mk.O_POSE + 6], out[_mk.O_TWIST:_mk.O_TWIST + 6],
                           out[_mk.O_RENDERED:_mk.O_RENDERED + 6], out[_mk.O_LOCK:_mk.O_LOCK + 6],
@@ -536,11 +421,21 @@ class MasterDevice:
                           float(out[_mk.O_CONTROL_WORK]))
 
     # ----------------------------------------------------------------- compiled couplings
-    def kernel_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """The live state (18,) and parameter vector of the step kernel (layouts in
-        hsc._master_kernels), for compiled code that couples the device to a model of the hand
-        (hsc.operator.hand.Hand.drive). Writing the state moves the device; the parameters are read-only."""
-        return self._x, self._prm
+    def coupling(self, dt: float) -> KernelCoupling:
+        """Copies of the state and parameters and the substeps of a step of ``dt`` [s], for a compiled
+        hand coupled to the device (hsc.human.Hand.drive); :meth:`commit_coupling` adopts its result."""
+        n_sub, h = self.substeps(dt)
+        return KernelCoupling(self._x.copy(), self._prm.copy(), n_sub, h, self.time)
+
+    def commit_coupling(self, state: np.ndarray, elapsed: float) -> None:
+        """Adopt the state (STATE_SIZE,) a compiled coupling computed from :meth:`coupling` and move
+        the device clock on by ``elapsed`` [s] (the coupling's ticks times dt)."""
+        state = np.asarray(state, dtype=float)
+        if state.shape != (_mk.STATE_SIZE,) or not math.isfinite(float(state.sum())):
+            raise InvalidConfiguration(f"a coupled device state must be {_mk.STATE_SIZE} finite numbers, "
+                                       f"got {state!r}")
+        self._x = state.copy()
+        self.time += float(elapsed)
 
     def substeps(self, dt: float) -> tuple[int, float]:
         """(n_sub, h): the substeps the device uses for a step of ``dt`` [s]."""
@@ -548,10 +443,6 @@ class MasterDevice:
         if cached is not None and cached[0] == dt and type(dt) is float:
             return cached[1], cached[2]
         return self._substeps(np.zeros(6), np.zeros(6), dt)
-
-    def advance_clock(self, elapsed: float) -> None:
-        """Move the device clock on by ``elapsed`` [s] after a compiled coupling stepped the state."""
-        self.time += float(elapsed)
 
     def _substeps(self, f_m: np.ndarray, f_h: np.ndarray, dt: object) -> tuple[int, float]:
         """Validated (n_sub, h) of a step of ``dt`` [s]; remembered for the next call."""
