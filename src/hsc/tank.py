@@ -12,11 +12,11 @@ Port energy (what the tank accounts)
 ------------------------------------
 The cue's work on the master over a sample of length T is ``T f_out . u_m`` [J] with ``f_out``
 (6,) [N, N m] the wrench the device renders for the cue and ``u_m`` (6,) [m/s, rad/s] the handle
-twist (master frame W, hsc.master). Summed, ``E_cue = sum_k T f_out(k) . u_m(k)`` is the
+twist (master frame W, hsc.devices.master_dynamics). Summed, ``E_cue = sum_k T f_out(k) . u_m(k)`` is the
 energy the cue has put into the master port (negative: energy the operator spent against it).
 In the simulated device loop (hsc.operator._hand_kernel) this is evaluated exactly as the device
 integrates eq 2: per substep h, ``h (rendered - sat(lock)) . u1`` with u1 the post-substep twist,
-so it is the same work that enters the device's energy balance (hsc.master).
+so it is the same work that enters the device's energy balance (hsc.devices.master_dynamics).
 
 What feeds it
 -------------

@@ -19,12 +19,12 @@ EXAMPLES: dict[str, tuple[str, ...]] = {
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """``hsc run``, ``hsc sim-robot``, ``hsc sim-device`` (docs/ros2.md)."""
-    from hsc.ros2.run import DEVICES, ROBOTS
+    from hsc.ros2.run import ROBOTS, device_names
 
     run = sub.add_parser("run", help="drive robots and a haptic device (ROS 2, Force Dimension, SpaceMouse or "
                          "simulated) with the shared controller (docs/ros2.md)")
     run.add_argument("--robot", choices=ROBOTS, default="sim", help="the arms: the MuJoCo plant or ROS 2 topics")
-    run.add_argument("--device", choices=DEVICES, default="sim", help="the haptic master (sim: the simulated "
+    run.add_argument("--device", choices=device_names(), default="sim", help="the haptic master (sim: the simulated "
                      "participant, needs --robot sim)")
     run.add_argument("--condition", default="SHR", help="SHR, SH, SR, S, THR, TH, TR or T (default SHR)")
     run.add_argument("--layout", help="scene layout TOML (default: the paper scene)")

@@ -54,7 +54,7 @@ class DeviceSample:
 class HapticDevice(Protocol):
     """A 6-DoF haptic master (or a rate device without force output).
 
-    ``write_wrench`` saturates per axis at ``profile`` (``hsc.master.saturate_wrench``) before it
+    ``write_wrench`` saturates per axis at ``profile`` (``hsc.devices.saturation.saturate_wrench``) before it
     reaches the device; a device without torque (``profile.max_torque == 0``) or without any force
     output (``renders_force`` False) drops what it cannot render. ``set_axis_locks`` asks the device
     to hold the masked twist components (footnote 1 of the paper); a device that cannot lock ignores

@@ -26,7 +26,7 @@ hsc's master frame M for a desk device (docs/devices.md), shared with the SpaceM
 - rotation ``R_M_handle = R (R_D_wrist R_wrist_zero^T) R^T``: the wrist's rotation away from its
   rest orientation ``R_wrist_zero`` (identity by default; the bindings note that an omega.6 reports
   its wrist in a frame turned by pi/4 about y), with its axis expressed in M;
-- wrench: ``f_M`` is saturated per axis of M at the profile (``hsc.master.saturate_wrench``: an
+- wrench: ``f_M`` is saturated per axis of M at the profile (``hsc.devices.saturation.saturate_wrench``: an
   omega.6 profile renders no torque, a sigma.7 one renders +-0.2 N m), then
   ``f_D = R^T f_M``, ``tau_D = R^T tau_M`` are sent with ``dhd.setForceAndTorque``.
 
@@ -65,6 +65,7 @@ from typing import Any
 
 import numpy as np
 
+from hsc.devices.backends import DeviceContext
 from hsc.devices.base import DeviceSample
 from hsc.devices.profiles import DEVICE_PROFILES, DeviceProfile, device_profile
 from hsc.devices.saturation import saturate_wrench
@@ -137,7 +138,7 @@ class ForceDimensionDevice:
     """``ForceDimensionDevice(profile="omega.6", gripper_button=0, clutch_button=None, ...)``.
 
     Args:
-        profile: a :class:`DeviceProfile`, a name of ``hsc.master.DEVICE_PROFILES``, or ``"auto"``
+        profile: a :class:`DeviceProfile`, a name of ``hsc.devices.profiles.DEVICE_PROFILES``, or ``"auto"``
             (chosen at :meth:`open` from the device type; until then the omega.6 profile, which
             renders no torque). A profile with torque on a device without an active wrist is refused.
         device_index: which connected device to open (``dhd.openID``); None opens the first.
@@ -429,3 +430,8 @@ class ForceDimensionDevice:
                 self.overruns += 1
                 deadline = time.monotonic()  # no catch-up burst after a stall
 
+
+def from_run(context: DeviceContext) -> ForceDimensionDevice:
+    """``hsc run --device forcedimension``: the first device, with the omega.6 profile (the device's own
+    limits, not the parameters' profile)."""
+    return ForceDimensionDevice()

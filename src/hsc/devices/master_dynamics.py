@@ -423,7 +423,7 @@ class MasterDevice:
     # ----------------------------------------------------------------- compiled couplings
     def coupling(self, dt: float) -> KernelCoupling:
         """Copies of the state and parameters and the substeps of a step of ``dt`` [s], for a compiled
-        hand coupled to the device (hsc.human.Hand.drive); :meth:`commit_coupling` adopts its result."""
+        hand coupled to the device (hsc.operator.hand.Hand.drive); :meth:`commit_coupling` adopts its result."""
         n_sub, h = self.substeps(dt)
         return KernelCoupling(self._x.copy(), self._prm.copy(), n_sub, h, self.time)
 

@@ -16,7 +16,7 @@ wrench. Topics (every name a parameter; frame M = the device's workspace frame, 
 - in (optional): ``geometry_msgs/PoseStamped`` on ``pose_topic`` (default None, off): the handle's
   pose relative to the workspace centre, in M [m] (sample ``position``/``rotation``).
 - out: ``geometry_msgs/WrenchStamped`` on ``wrench_topic`` (default ``/master/wrench``): the cue
-  [N, N m] in M, saturated per axis by the device profile (:func:`hsc.master.saturate_wrench`);
+  [N, N m] in M, saturated per axis by the device profile (:func:`hsc.devices.saturation.saturate_wrench`);
   header ``frame_id`` = ``frame_id`` (default ``master``). A profile with ``max_torque = 0`` (or
   ``renders_force=False``) publishes zero torque (zero wrench).
 - out: ``std_msgs/UInt8MultiArray`` on ``locks_topic`` (default ``/master/axis_locks``): 6 entries
@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from hsc.devices.backends import DeviceContext, keyword_options
 from hsc.devices.base import DeviceSample
 from hsc.devices.profiles import DeviceProfile
 from hsc.devices.saturation import saturate_wrench
@@ -226,3 +227,8 @@ class Ros2Device:
             msg.data = [int(v) for v in m]
             pub.publish(msg)
 
+
+def from_run(context: DeviceContext) -> Ros2Device:
+    """``hsc run --device ros2``: the parameters' profile, the run's node, the [device] options."""
+    return keyword_options(Ros2Device, "device", {"open_timeout": context.connect_timeout, **context.options},
+                           context.profile, node=context.ros_node)

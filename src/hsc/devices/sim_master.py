@@ -1,5 +1,5 @@
 """The simulated haptic master as a :class:`~hsc.devices.base.HapticDevice`: the eq-2 handle of
-:class:`hsc.master.MasterDevice`, optionally held by the simulated participant
+:class:`hsc.devices.master_dynamics.MasterDevice`, optionally held by the simulated participant
 (:class:`hsc.operator.SimulatedOperator`, "ghost" mode in ``hsc teleop``).
 
 The device itself does not advance with the wall clock: a simulation advances it one control

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from hsc.devices.backends import DeviceContext
 from hsc.devices.base import DeviceSample
 from hsc.devices.profiles import DEFAULT_DEVICE, DeviceProfile, device_profile
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
@@ -302,3 +303,7 @@ class SpaceMouseDevice:
                 return
             self._stop.wait(self.poll_period)
 
+
+def from_run(context: DeviceContext) -> SpaceMouseDevice:
+    """``hsc run --device spacemouse``: the first SpaceMouse with the default rates (it renders no force)."""
+    return SpaceMouseDevice()

@@ -17,7 +17,7 @@ the literature behind every number):
   operator clutches and brings the handle back.
 
 Frames and units: the handle pose, twist and wrenches are in the device workspace frame W
-(hsc.master), which is also the controller's master frame M; gripper and cube poses are world poses
+(hsc.devices.master_dynamics), which is also the controller's master frame M; gripper and cube poses are world poses
 (z up); SI units (m, rad, s, N, N m).
 """
 

@@ -13,7 +13,7 @@ State, frames and units
 The closed-loop state is ``x = [p_m (6), q_A (n_a), q_B (n_b)]`` (``N = 6 + n_a + n_b``), with
 
 - ``p_m = M_m u_m`` the master momentum (6,) [kg m/s, kg m^2/s], ``u_m = [v, omega]`` the handle
-  twist [m/s, rad/s] in the device frame W (see :mod:`hsc.master`);
+  twist [m/s, rad/s] in the device frame W (see :mod:`hsc.devices.master_dynamics`);
 - ``q_A`` (n_a,), ``q_B`` (n_b,) the joint vectors of the two velocity-controlled slaves
   [rad or m]. ``n_a`` and ``n_b`` are arbitrary (the paper's arms have 6); ``n_b = 0`` is allowed.
 
@@ -46,7 +46,7 @@ Assumptions of Sec. III (what the PHS forms do and do not cover)
   part of these forms.
 - Both slaves are ideal velocity-controlled robots, i.e. integrators ``q_dot = command``
   (no tracking error, no joint dynamics); the master is eq 2 with ``C_m = 0`` (see
-  :mod:`hsc.master`) and the walls / axis locks of the device are left out.
+  :mod:`hsc.devices.master_dynamics`) and the walls / axis locks of the device are left out.
 - Gains are matched: ``k_M = k_A`` (eq 21), ``k_M = k_A2`` (eq 22), ``k_M = k_A1`` (eq 23).
 - Controller switching between the near (d < d_th) and far shared-control modes is *not*
   covered (footnote 2). ``V`` itself is the same function in every mode, so a switch does not

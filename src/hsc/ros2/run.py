@@ -1,6 +1,7 @@
 """``hsc run``: the controller on real (or stand-in) hardware through the one closed loop.
 
 ``hsc run --robot {sim,ros2} --device {sim,ros2,forcedimension,spacemouse} --condition SHR``
+(the device backends of :data:`hsc.devices.backends.DEVICE_BACKENDS`, plus the simulated participant)
 builds the system (``--layout``, ``--params``; default parameters: the study's,
 the set "study", as every subcommand; hsc.param_sets), a :class:`hsc.SharedController`, two Robot
 backends, a device backend and an object source, warms the compiled kernels up *before*
@@ -27,12 +28,22 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from hsc.errors import DeviceError, HscError, InvalidParameter
+from hsc.devices import backends
+from hsc.devices.backends import DeviceContext, build_backend
+from hsc.devices.backends import keyword_options as _backend  # the backends' --ros2-config tables
+from hsc.errors import HscError, InvalidParameter
 
-__all__ = ["ROBOTS", "DEVICES", "camera_objects", "run"]
+__all__ = ["ROBOTS", "camera_objects", "device_names", "run"]
 
 ROBOTS = ("sim", "ros2")
-DEVICES = ("sim", "ros2", "forcedimension", "spacemouse")
+
+
+def device_names() -> tuple[str, ...]:
+    """The names ``--device`` takes: "sim" (the simulated participant, the simulated cell's own
+    device) and every backend of :data:`hsc.devices.backends.DEVICE_BACKENDS`."""
+    return ("sim", *backends.DEVICE_BACKENDS)
+
+
 _SECTIONS = {"arm_a": "Ros2Robot", "arm_b": "Ros2Robot", "device": "Ros2Device", "objects": "Ros2Objects",
              "camera": "Ros2Camera", "scene_camera": "Ros2SceneCamera"}
 
@@ -51,29 +62,6 @@ def load_ros2_config(path: str | None) -> dict[str, dict[str, Any]]:
         raise InvalidParameter(f"--ros2-config {path}: sections must be tables among {', '.join(_SECTIONS)}; "
                                f"got {', '.join(unknown) or 'a non-table entry'}")
     return data
-
-
-def _backend(cls: Any, section: str, options: dict[str, Any], *args: Any, **fixed: Any) -> Any:
-    import inspect
-
-    allowed = set(inspect.signature(cls).parameters) - set(fixed) - {"node", "clock", "arm", "profile"}
-    bad = sorted(set(options) - allowed)
-    if bad:
-        raise InvalidParameter(f"--ros2-config [{section}]: unknown key(s) {', '.join(bad)}; "
-                               f"valid: {', '.join(sorted(allowed))}")
-    return cls(*args, **fixed, **options)
-
-
-def _spacemouse(profile: Any) -> Any:
-    try:
-        from hsc.devices import spacemouse
-    except ImportError as exc:
-        raise DeviceError(f"the SpaceMouse backend is not available ({exc})") from exc
-    for name in ("SpaceMouseDevice", "SpaceMouse"):
-        cls = getattr(spacemouse, name, None)
-        if cls is not None:
-            return cls()
-    raise DeviceError("the SpaceMouse backend has no device class")
 
 
 def run(args: Any) -> int:
@@ -109,20 +97,11 @@ def _run(args: Any) -> int:
     params, param_set = resolve_params(args.params)
     system = paper_system(params, layout=args.layout)
     rates = SimRates(control_hz=args.control_hz)
-    use_ros = args.robot == "ros2" or args.device == "ros2"
+    backend = backends.DEVICE_BACKENDS.get(args.device)
+    use_ros = args.robot == "ros2" or (backend is not None and backend.needs_ros)
 
     device: Any = None
     profile = system.params.device_profile()
-    if args.device == "forcedimension":
-        from hsc.devices.forcedimension import ForceDimensionDevice
-
-        device = ForceDimensionDevice()
-        profile = device.profile
-    elif args.device == "spacemouse":
-        device = _spacemouse(profile)
-        profile = getattr(device, "profile", profile)
-    controller = SharedController(system, cond, device=profile, control_period=config.period)
-
     node: Any = None
     status: Any = None
     cell: Any = None
@@ -133,6 +112,11 @@ def _run(args: Any) -> int:
 
             node = RosNode("hsc")
             stack.callback(node.shutdown)
+        if backend is not None:  # built now (its profile sets the cue's limits), opened with the others
+            device = build_backend(args.device, DeviceContext(profile, ros_options.get("device", {}),
+                                                              args.connect_timeout, node))
+            profile = device.profile
+        controller = SharedController(system, cond, device=profile, control_period=config.period)
         if args.robot == "sim":
             from hsc.sim.cell import SimulatedCell
 
@@ -172,11 +156,6 @@ def _run(args: Any) -> int:
                                        "camera's images) or truth (points on /hsc/target_b)")
             else:
                 objects = _backend(Ros2Objects, "objects", {**wait, **ros_options.get("objects", {})}, node=node)
-        if args.device == "ros2":
-            from hsc.devices.ros2_device import Ros2Device
-
-            device = _backend(Ros2Device, "device", {"open_timeout": args.connect_timeout,
-                                                     **ros_options.get("device", {})}, profile, node=node)
         if node is not None:
             from hsc.ros2.status import StatusPublisher
 

@@ -1,7 +1,7 @@
 """``hsc sim-device``: a stand-in haptic device node held by the simulated participant (docs/ros2.md).
 
 It plays the part of a lab's device driver with a person at the handle, for trying ``hsc run
---device ros2`` without hardware. The handle is the eq-2 master (:class:`hsc.master.MasterDevice`
+--device ros2`` without hardware. The handle is the eq-2 master (:class:`hsc.devices.master_dynamics.MasterDevice`
 behind :class:`hsc.devices.sim_master.SimulatedMaster`), held by :class:`hsc.operator.SimulatedOperator`
 exactly as in ``hsc trial``; only what the participant sees and feels comes over ROS 2:
 

@@ -1,7 +1,7 @@
 """Virtual master handle -> master twist u_m: the rate-controlled joystick of ``hsc teleop``.
 
 Pure computation (no browser, no thread). The page's 6-DoF gizmo is the operator's *hand*; the
-simulated master device of eq 2 (:class:`hsc.master.MasterDevice`) is the *stick* it holds:
+simulated master device of eq 2 (:class:`hsc.devices.master_dynamics.MasterDevice`) is the *stick* it holds:
 
 1. **Hand set-point.** The gizmo's displacement from its rest pose (scene metres and a rotation,
    world axes) is divided by :attr:`HandleMapping.station_scale` (the device workspace is drawn

@@ -1,7 +1,7 @@
 """Live tuning of the gains and cost parameters (pure: validation, revert, TOML files).
 
 Every change goes through the validated dataclasses (:meth:`hsc.params.SystemParams.with_overrides`,
-:class:`hsc.master.DeviceProfile`): an invalid value is refused with the validator's message and
+:class:`hsc.devices.profiles.DeviceProfile`): an invalid value is refused with the validator's message and
 the old value is kept (the page puts the slider back). Files are the parameter TOML of
 :class:`~hsc.params.SystemParams`, the same that ``hsc trial --params FILE`` and ``hsc study --params
 FILE`` read. The device force cap is ``SystemParams.device_force_cap`` (0: the device's own

@@ -1,7 +1,7 @@
 """The browser's virtual handle as a :class:`~hsc.devices.base.HapticDevice` (``hsc teleop``).
 
 A person drags a gizmo; the hand model of :class:`~hsc.teleop.mapping.HandleMapping` pulls the
-eq-2 handle (:class:`hsc.master.MasterDevice`) toward the gizmo's set-point, and the handle's
+eq-2 handle (:class:`hsc.devices.master_dynamics.MasterDevice`) toward the gizmo's set-point, and the handle's
 deflection is read as a rate command (the rate map of :mod:`hsc.teleop.mapping`): ``read`` gives
 u_m = rate map of the deflection, with the axes the controller locked at the previous tick zeroed.
 The cue acts on the handle only with the "spring" option (then faded in after each grab).
