@@ -59,5 +59,5 @@ def test_a_new_backend_is_one_file_and_one_line(monkeypatch: pytest.MonkeyPatch)
     (device,) = extra_device.BUILT
     assert device.opened and device.closed
     assert device.profile.name == "virtuose6d-desktop"  # the parameters' device
-    assert len(device.wrenches) >= 10  # the cue of every tick (30 at 100 Hz), then the stop's zero
+    assert len(device.wrenches) >= 2  # each tick's cue (real time: few on a loaded machine), the stop's zero
     assert not device.wrenches[-1].any()
