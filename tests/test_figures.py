@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from hsc.study.analysis import analyze_frame
 from hsc.study.figures import bootstrap_ci, fig5, panel_intervals
-from hsc.study.stats import analyze_frame, study_frame
+from hsc.study.stats import study_frame
 from hsc.trial_io import plot_trial
 
 

@@ -14,11 +14,11 @@ from statsmodels.stats.anova import AnovaRM
 from statsmodels.stats.contingency_tables import cochrans_q
 
 from hsc.conditions import ALL_CONDITIONS
+from hsc.study.analysis import analyze_frame
 from hsc.study.design import CONDITION_NAMES
 from hsc.study.figures import fig5
 from hsc.study.report import _json_ready, render_report
 from hsc.study.stats import (
-    analyze_frame,
     describe,
     friedman_success,
     rm_anova,

@@ -8,10 +8,11 @@ import os
 from pathlib import Path
 from typing import Any
 
+from hsc.study.analysis import analyze_store, store_frame
 from hsc.study.figures import fig5
 from hsc.study.report_questionnaire import render_questionnaire
 from hsc.study.report_robust import normality_caveat, render_robust
-from hsc.study.stats import FACTOR_LABELS, LEVELS, METRIC_LABELS, analyze_store, significance_mark, store_frame
+from hsc.study.stats import FACTOR_LABELS, LEVELS, METRIC_LABELS, significance_mark
 from hsc.study.store import StudyStore
 
 REPORT_FILE = "report.md"
@@ -63,7 +64,7 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
 
 
 def render_report(stats: dict[str, Any], figures: list[str]) -> str:
-    """The Markdown report of :func:`hsc.study.stats.analyze_store` results."""
+    """The Markdown report of :func:`hsc.study.analysis.analyze_store` results."""
     study = stats.get("study", {})
     counts = study.get("trials", {})
     out = ["# User study report", ""]

@@ -40,7 +40,7 @@ from scipy import optimize
 from scipy import stats as sps
 
 from hsc.conditions import ALL_CONDITIONS
-from hsc.study.stats import ALPHA, EFFECTS, FACTOR_LABELS, FACTORS, LEVELS, _cells, _num, factor_levels
+from hsc.study.stats import ALPHA, EFFECTS, FACTOR_LABELS, FACTORS, LEVELS, factor_levels, json_number, subject_cells
 
 __all__ = ["art_anova", "count_model", "effect_sizes", "holm", "mixed_model", "posthoc", "robust_analysis"]
 
@@ -96,7 +96,7 @@ def art_anova(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     if frame.empty or metric not in frame:
         out["notes"].append(f"no {metric} data")
         return out
-    table, excluded, _ = _cells(frame, metric)
+    table, excluded, _ = subject_cells(frame, metric)
     y = table.to_numpy(dtype=float)
     n = y.shape[0]
     out["n_subjects"] = n
@@ -119,7 +119,8 @@ def art_anova(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
         F, p, _, _ = _contrast_test(ranks, _weights(effect))
         eta = F / (F + n - 1) if math.isfinite(F) else (1.0 if math.isinf(F) else math.nan)
         out["effects"].append({"effect": ":".join(effect), "label": " x ".join(FACTOR_LABELS[f] for f in effect),
-                               "df1": 1.0, "df2": float(n - 1), "F": _num(F), "p": _num(p), "eta_p2": _num(eta),
+                               "df1": 1.0, "df2": float(n - 1), "F": json_number(F), "p": json_number(p),
+                               "eta_p2": json_number(eta),
                                "significant": None if p is None or math.isnan(p) else bool(p < ALPHA)})
     out["alignment_check"] = worst
     return out
@@ -154,7 +155,7 @@ def mixed_model(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     if frame.empty or metric not in frame:
         out["notes"].append(f"no {metric} data")
         return out
-    table, _, _ = _cells(frame, metric)
+    table, _, _ = subject_cells(frame, metric)
     n = int(table.shape[0])
     out["n_subjects"] = n
     if n < 3 or float(np.ptp(table.to_numpy(dtype=float))) == 0.0:
@@ -175,10 +176,10 @@ def mixed_model(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     ci = fit.conf_int(alpha=0.05)
     for effect, col in zip(EFFECTS, names, strict=True):
         out["effects"].append({"effect": ":".join(effect), "label": " x ".join(FACTOR_LABELS[f] for f in effect),
-                               "estimate": _num(fit.fe_params[col]), "se": _num(fit.bse_fe[col]),
-                               "z": _num(fit.tvalues[col]), "p": _num(fit.pvalues[col]),
-                               "ci_low": _num(ci.loc[col, 0]), "ci_high": _num(ci.loc[col, 1])})
-    out["variance"] = {"subject": _num(float(fit.cov_re.iloc[0, 0])), "residual": _num(float(fit.scale))}
+                               "estimate": json_number(fit.fe_params[col]), "se": json_number(fit.bse_fe[col]),
+                               "z": json_number(fit.tvalues[col]), "p": json_number(fit.pvalues[col]),
+                               "ci_low": json_number(ci.loc[col, 0]), "ci_high": json_number(ci.loc[col, 1])})
+    out["variance"] = {"subject": json_number(float(fit.cov_re.iloc[0, 0])), "residual": json_number(float(fit.scale))}
     if not fit.converged:
         out["notes"].append("MixedLM did not report convergence")
     return out
@@ -195,7 +196,7 @@ def count_model(frame: pd.DataFrame, metric: str = "collisions") -> dict[str, An
     if frame.empty or metric not in frame:
         out["notes"].append(f"no {metric} data")
         return out
-    table, _, _ = _cells(frame, metric)
+    table, _, _ = subject_cells(frame, metric)
     long = _long(table)
     out["n_subjects"] = int(table.shape[0])
     y = long["y"].to_numpy(float)
@@ -216,7 +217,7 @@ def count_model(frame: pd.DataFrame, metric: str = "collisions") -> dict[str, An
             p = float(sps.binomtest(more_second, more_second + more_first).pvalue) if more_first + more_second \
                 else math.nan
             out["effects"].append({"effect": f, "label": FACTOR_LABELS[f], "rate_ratio": 0.0 if totals[LEVELS[f][1]]
-                                   == 0.0 else math.inf, "ci_low": None, "ci_high": None, "p": _num(p),
+                                   == 0.0 else math.inf, "ci_low": None, "ci_high": None, "p": json_number(p),
                                    "test": f"exact sign test ({more_first} subjects more at {LEVELS[f][0]}, "
                                    f"{more_second} more at {LEVELS[f][1]})", "totals": totals})
             keep &= (long[f] == max(totals, key=lambda k: totals[k])).to_numpy()
@@ -239,9 +240,10 @@ def count_model(frame: pd.DataFrame, metric: str = "collisions") -> dict[str, An
             ci = fit.conf_int(alpha=0.05)
             for f in modelled:
                 out["effects"].append({"effect": f, "label": FACTOR_LABELS[f],
-                                       "rate_ratio": _num(math.exp(fit.params[f])),
-                                       "ci_low": _num(math.exp(ci.loc[f, 0])), "ci_high": _num(math.exp(ci.loc[f, 1])),
-                                       "p": _num(fit.pvalues[f]), "test": "GEE Wald z (robust)"})
+                                       "rate_ratio": json_number(math.exp(fit.params[f])),
+                                       "ci_low": json_number(math.exp(ci.loc[f, 0])),
+                                       "ci_high": json_number(math.exp(ci.loc[f, 1])),
+                                       "p": json_number(fit.pvalues[f]), "test": "GEE Wald z (robust)"})
             if not keep.all():
                 out["model_on"] = "the trials at the levels with events: " + ", ".join(
                     f"{f} = {long.loc[keep, f].iloc[0]}" for f in FACTORS if f not in modelled)
@@ -312,7 +314,7 @@ def effect_sizes(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     out: dict[str, Any] = {"metric": metric, "effects": [], "notes": []}
     if frame.empty or metric not in frame:
         return out
-    table, _, _ = _cells(frame, metric)
+    table, _, _ = subject_cells(frame, metric)
     y = table.to_numpy(dtype=float)
     n = y.shape[0]
     if n < 3:
@@ -325,8 +327,9 @@ def effect_sizes(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
         eta = F / (F + n - 1) if math.isfinite(F) else math.nan
         e_lo, e_hi = _eta_interval(F, n - 1)
         out["effects"].append({"effect": ":".join(effect), "label": " x ".join(FACTOR_LABELS[f] for f in effect),
-                               "eta_p2": _num(eta), "eta_ci_low": _num(e_lo), "eta_ci_high": _num(e_hi),
-                               "dz": _num(dz), "dz_ci_low": _num(d_lo), "dz_ci_high": _num(d_hi)})
+                               "eta_p2": json_number(eta), "eta_ci_low": json_number(e_lo),
+                               "eta_ci_high": json_number(e_hi),
+                               "dz": json_number(dz), "dz_ci_low": json_number(d_lo), "dz_ci_high": json_number(d_hi)})
     return out
 
 
@@ -337,7 +340,7 @@ def posthoc(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     out: dict[str, Any] = {"metric": metric, "pairs": [], "notes": []}
     if frame.empty or metric not in frame:
         return out
-    table, _, _ = _cells(frame, metric)
+    table, _, _ = subject_cells(frame, metric)
     n = int(table.shape[0])
     if n < 3:
         out["notes"].append("fewer than three subjects")
@@ -361,7 +364,7 @@ def posthoc(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     for key in ("p_t", "p_w"):
         for row, adj in zip(rows, holm([r[key] for r in rows]), strict=True):
             row[key + "_holm"] = adj
-    out["pairs"] = [{k: (_num(v) if isinstance(v, float) else v) for k, v in r.items()} for r in rows]
+    out["pairs"] = [{k: (json_number(v) if isinstance(v, float) else v) for k, v in r.items()} for r in rows]
     return out
 
 

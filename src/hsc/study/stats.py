@@ -50,7 +50,7 @@ EFFECTS: tuple[tuple[str, ...], ...] = tuple(
 _REL_TOL = 1e-9
 
 
-def _num(value: Any) -> float | None:
+def json_number(value: Any) -> float | None:
     """A finite float, +-inf, or None for NaN/None (JSON-friendly)."""
     if value is None:
         return None
@@ -113,7 +113,7 @@ def study_frame(trials: list[dict[str, Any]], ratings: list[dict[str, Any]] | No
     return frame
 
 
-def _ordered_conditions(frame: pd.DataFrame) -> list[str]:
+def ordered_conditions(frame: pd.DataFrame) -> list[str]:
     present = set(frame["condition"]) if not frame.empty else set()
     return [name for name in CONDITION_NAMES if name in present]
 
@@ -124,16 +124,16 @@ def _ordered_conditions(frame: pd.DataFrame) -> list[str]:
 def success_summary(frame: pd.DataFrame) -> dict[str, Any]:
     """Success count and rate per condition, and mean +- SD of the eight rates (sec. IV-C)."""
     per = []
-    for name in _ordered_conditions(frame):
+    for name in ordered_conditions(frame):
         values = frame.loc[frame["condition"] == name, "success"].dropna()
         n = int(values.size)
         per.append({"condition": name, "n": n, "successes": int(values.sum()),
-                    "rate": _num(values.mean()) if n else None})
+                    "rate": json_number(values.mean()) if n else None})
     rates = np.array([p["rate"] for p in per if p["rate"] is not None], dtype=float)
     overall = frame["success"].dropna() if "success" in frame else pd.Series(dtype=float)
-    return {"per_condition": per, "mean_rate": _num(rates.mean()) if rates.size else None,
-            "sd_rate": _num(rates.std(ddof=1)) if rates.size > 1 else None,
-            "overall_rate": _num(overall.mean()) if overall.size else None}
+    return {"per_condition": per, "mean_rate": json_number(rates.mean()) if rates.size else None,
+            "sd_rate": json_number(rates.std(ddof=1)) if rates.size > 1 else None,
+            "overall_rate": json_number(overall.mean()) if overall.size else None}
 
 
 def _success_matrix(frame: pd.DataFrame) -> tuple[np.ndarray, list[str], list[int]]:
@@ -159,7 +159,8 @@ def friedman_success(frame: pd.DataFrame) -> dict[str, Any]:
                           "statistic is undefined and there is no evidence of a difference")
     else:
         res = sps.friedmanchisquare(*data.T)
-        result.update(statistic=_num(res.statistic), p=_num(res.pvalue), significant=bool(res.pvalue < ALPHA))
+        result.update(statistic=json_number(res.statistic), p=json_number(res.pvalue),
+                      significant=bool(res.pvalue < ALPHA))
     return result
 
 
@@ -179,7 +180,8 @@ def cochran_q_success(frame: pd.DataFrame) -> dict[str, Any]:
         result["note"] = "no subject's success differs between conditions; Q is undefined"
     else:
         res = cochrans_q(data.astype(int))
-        result.update(statistic=_num(res.statistic), p=_num(res.pvalue), significant=bool(res.pvalue < ALPHA))
+        result.update(statistic=json_number(res.statistic), p=json_number(res.pvalue),
+                      significant=bool(res.pvalue < ALPHA))
     return result
 
 
@@ -189,22 +191,22 @@ def cochran_q_success(frame: pd.DataFrame) -> dict[str, Any]:
 def describe(frame: pd.DataFrame, metric: str, confidence: float = 0.95) -> list[dict[str, Any]]:
     """Mean, SD and the Student-t confidence interval of the mean of ``metric`` per condition."""
     out = []
-    for name in _ordered_conditions(frame):
+    for name in ordered_conditions(frame):
         values = frame.loc[frame["condition"] == name, metric].dropna().to_numpy(dtype=float) \
             if metric in frame else np.zeros(0)
         n = values.size
         mean = float(values.mean()) if n else math.nan
         sd = float(values.std(ddof=1)) if n > 1 else math.nan
         half = float(sps.t.ppf(0.5 + confidence / 2, n - 1) * sd / math.sqrt(n)) if n > 1 else math.nan
-        out.append({"condition": name, "n": int(n), "mean": _num(mean), "sd": _num(sd),
-                    "ci_low": _num(mean - half), "ci_high": _num(mean + half)})
+        out.append({"condition": name, "n": int(n), "mean": json_number(mean), "sd": json_number(sd),
+                    "ci_low": json_number(mean - half), "ci_high": json_number(mean + half)})
     return out
 
 
 def shapiro_per_condition(frame: pd.DataFrame, metric: str) -> list[dict[str, Any]]:
     """Shapiro-Wilk W and p of ``metric`` in every condition; ``normal`` is p >= 0.05."""
     out = []
-    for name in _ordered_conditions(frame):
+    for name in ordered_conditions(frame):
         values = frame.loc[frame["condition"] == name, metric].dropna().to_numpy(dtype=float) \
             if metric in frame else np.zeros(0)
         row: dict[str, Any] = {"condition": name, "n": int(values.size), "W": None, "p": None, "normal": None,
@@ -215,7 +217,7 @@ def shapiro_per_condition(frame: pd.DataFrame, metric: str) -> list[dict[str, An
             row["note"] = f"all values equal ({values[0]:.6g}); not applicable"
         else:
             res = sps.shapiro(values)
-            row.update(W=_num(res.statistic), p=_num(res.pvalue), normal=bool(res.pvalue >= ALPHA))
+            row.update(W=json_number(res.statistic), p=json_number(res.pvalue), normal=bool(res.pvalue >= ALPHA))
         out.append(row)
     return out
 
@@ -223,7 +225,7 @@ def shapiro_per_condition(frame: pd.DataFrame, metric: str) -> list[dict[str, An
 # --------------------------------------------------------------------------- repeated-measures ANOVA
 
 
-def _cells(frame: pd.DataFrame, metric: str) -> tuple[pd.DataFrame, list[int], int]:
+def subject_cells(frame: pd.DataFrame, metric: str) -> tuple[pd.DataFrame, list[int], int]:
     """Complete subjects' values as a subjects x 8 table (ALL_CONDITIONS order), the excluded
     subjects and the number of subjects with any data."""
     data = frame[["subject", "condition", metric]].dropna()
@@ -266,7 +268,7 @@ def rm_anova(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     if frame.empty or metric not in frame:
         result["notes"].append(f"no {metric} data")
         return result
-    table, excluded, n_all = _cells(frame, metric)
+    table, excluded, n_all = subject_cells(frame, metric)
     n = int(table.shape[0])
     result.update(n_subjects=n, excluded_subjects=excluded)
     if excluded:
@@ -334,81 +336,3 @@ def significance_mark(p: float | None) -> str:
 
 
 # --------------------------------------------------------------------------- everything
-
-
-def analyze_frame(frame: pd.DataFrame) -> dict[str, Any]:
-    """All statistics of a study frame (see the module docstring and :func:`study_frame`)."""
-    has_ratings = "effectiveness" in frame and frame["effectiveness"].notna().any()
-    metrics = [m for m in (*ANOVA_METRICS, "effectiveness", "tlx_raw") if m in frame and frame[m].notna().any()]
-    described = list(dict.fromkeys([*metrics, *[m for m in ("min_distance", "peak_force", "mean_force",
-                                                             "mean_speed_b", "duration") if m in frame]]))
-    out: dict[str, Any] = {
-        "n_subjects": int(frame["subject"].nunique()) if not frame.empty else 0,
-        "n_trials": int(frame["success"].notna().sum()) if "success" in frame else 0,
-        "conditions": _ordered_conditions(frame),
-        "alpha": ALPHA,
-        "has_ratings": bool(has_ratings),
-        "notes": [],
-    }
-    if "success" in frame:
-        out["success"] = success_summary(frame)
-        out["friedman"] = friedman_success(frame)
-        out["cochran_q"] = cochran_q_success(frame)
-    out["descriptives"] = {m: describe(frame, m) for m in described}
-    out["shapiro"] = {m: shapiro_per_condition(frame, m) for m in metrics}
-    out["anova"] = {m: rm_anova(frame, m) for m in metrics}
-    from hsc.study.robust import robust_analysis  # imports this module
-
-    out["robust"] = robust_analysis(frame, metrics)
-    if not has_ratings:
-        out["notes"].append("no perceived-effectiveness ratings in this study (simulated participants give none; "
-                            "import them with `hsc study import`)")
-    substituted = int(frame["completion_substituted"].sum()) if "completion_substituted" in frame else 0
-    if substituted:
-        out["notes"].append(f"{substituted} unsuccessful trial(s) enter the completion time with the time they "
-                            "lasted (metric duration); `hsc analyze --failed-time exclude` leaves them out instead")
-    missing = [m for m in ANOVA_METRICS if m not in metrics]
-    if missing:
-        out["notes"].append(f"metrics without data: {', '.join(missing)}")
-    return out
-
-
-def store_frame(store: Any, failed_time: str = "duration") -> tuple[pd.DataFrame, pd.DataFrame | None]:
-    """The study frame of a :class:`~hsc.study.store.StudyStore` with its questionnaire
-    (``questionnaire.csv``, hsc.study.questionnaire): effectiveness joins the ratings and the raw
-    NASA-TLX becomes column ``tlx_raw``. Returns (frame, questionnaire or None)."""
-    from hsc.study.questionnaire import load_questionnaire
-
-    questionnaire = load_questionnaire(store.folder, {r["label"]: r["subject"] for r in store.subjects()})
-    ratings = list(store.ratings())
-    if questionnaire is not None:
-        ratings += [{"subject": int(s), "condition": c, "effectiveness": float(e)} for s, c, e in
-                    zip(questionnaire["subject"], questionnaire["condition"], questionnaire["effectiveness"],
-                        strict=True)]
-    frame = study_frame(store.trials(), ratings, failed_time=failed_time)
-    if questionnaire is not None and "tlx_raw" in questionnaire:
-        frame = frame.merge(questionnaire[["subject", "condition", "tlx_raw"]], on=["subject", "condition"],
-                            how="left")
-    return frame, questionnaire
-
-
-def analyze_store(store: Any, failed_time: str = "duration") -> dict[str, Any]:
-    """:func:`analyze_frame` of a :class:`~hsc.study.store.StudyStore` (with its questionnaire), plus
-    the study's identity."""
-    frame, questionnaire = store_frame(store, failed_time)
-    result = analyze_frame(frame)
-    if questionnaire is not None:
-        from hsc.study.questionnaire import preference_summary
-
-        result["questionnaire"] = {"rows": len(questionnaire), "subjects": int(questionnaire["subject"].nunique()),
-                                   "tlx": "tlx_raw" in questionnaire}
-        if "preferred" in questionnaire:
-            result["questionnaire"]["preference"] = preference_summary(questionnaire)
-    result["failed_time"] = failed_time
-    info = store.info
-    counts = store.counts()
-    keys = ("kind", "created", "package_version", "study_seed", "seed_scheme", "subjects", "practice", "timeout",
-            "param_hash", "layout", "trial_fn")
-    result["study"] = {k: info[k] for k in keys}
-    result["study"]["trials"] = counts
-    return result

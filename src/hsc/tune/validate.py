@@ -82,8 +82,8 @@ def validate(out_dir: str | Path, tuned: SystemParams, base: SystemParams, *, su
              workers: int | None = None, address: str | None = None, timeout: float = 120.0,
              progress: bool = False) -> dict[str, Any]:
     """Run both studies in ``out_dir/validation/{tuned,base}`` (resumable) and write the report."""
+    from hsc.study.analysis import analyze_store, store_frame
     from hsc.study.runner import run_study
-    from hsc.study.stats import analyze_store, store_frame
     from hsc.study.store import StudyStore
 
     folder = Path(out_dir) / "validation"

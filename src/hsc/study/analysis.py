@@ -1,0 +1,99 @@
+"""The whole analysis of a study: the statistics of :mod:`hsc.study.stats` and the robust checks
+of :mod:`hsc.study.robust` on one study frame, and the same for a study folder (with its
+questionnaire). Apart from both so that neither imports the other's caller."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pandas as pd
+
+from hsc.study.robust import robust_analysis
+from hsc.study.stats import (
+    ALPHA,
+    ANOVA_METRICS,
+    cochran_q_success,
+    describe,
+    friedman_success,
+    ordered_conditions,
+    rm_anova,
+    shapiro_per_condition,
+    study_frame,
+    success_summary,
+)
+
+
+def analyze_frame(frame: pd.DataFrame) -> dict[str, Any]:
+    """All statistics of a study frame (see the module docstring and :func:`study_frame`)."""
+    has_ratings = "effectiveness" in frame and frame["effectiveness"].notna().any()
+    metrics = [m for m in (*ANOVA_METRICS, "effectiveness", "tlx_raw") if m in frame and frame[m].notna().any()]
+    described = list(dict.fromkeys([*metrics, *[m for m in ("min_distance", "peak_force", "mean_force",
+                                                             "mean_speed_b", "duration") if m in frame]]))
+    out: dict[str, Any] = {
+        "n_subjects": int(frame["subject"].nunique()) if not frame.empty else 0,
+        "n_trials": int(frame["success"].notna().sum()) if "success" in frame else 0,
+        "conditions": ordered_conditions(frame),
+        "alpha": ALPHA,
+        "has_ratings": bool(has_ratings),
+        "notes": [],
+    }
+    if "success" in frame:
+        out["success"] = success_summary(frame)
+        out["friedman"] = friedman_success(frame)
+        out["cochran_q"] = cochran_q_success(frame)
+    out["descriptives"] = {m: describe(frame, m) for m in described}
+    out["shapiro"] = {m: shapiro_per_condition(frame, m) for m in metrics}
+    out["anova"] = {m: rm_anova(frame, m) for m in metrics}
+    out["robust"] = robust_analysis(frame, metrics)
+    if not has_ratings:
+        out["notes"].append("no perceived-effectiveness ratings in this study (simulated participants give none; "
+                            "import them with `hsc study import`)")
+    substituted = int(frame["completion_substituted"].sum()) if "completion_substituted" in frame else 0
+    if substituted:
+        out["notes"].append(f"{substituted} unsuccessful trial(s) enter the completion time with the time they "
+                            "lasted (metric duration); `hsc analyze --failed-time exclude` leaves them out instead")
+    missing = [m for m in ANOVA_METRICS if m not in metrics]
+    if missing:
+        out["notes"].append(f"metrics without data: {', '.join(missing)}")
+    return out
+
+
+def store_frame(store: Any, failed_time: str = "duration") -> tuple[pd.DataFrame, pd.DataFrame | None]:
+    """The study frame of a :class:`~hsc.study.store.StudyStore` with its questionnaire
+    (``questionnaire.csv``, hsc.study.questionnaire): effectiveness joins the ratings and the raw
+    NASA-TLX becomes column ``tlx_raw``. Returns (frame, questionnaire or None)."""
+    from hsc.study.questionnaire import load_questionnaire
+
+    questionnaire = load_questionnaire(store.folder, {r["label"]: r["subject"] for r in store.subjects()})
+    ratings = list(store.ratings())
+    if questionnaire is not None:
+        ratings += [{"subject": int(s), "condition": c, "effectiveness": float(e)} for s, c, e in
+                    zip(questionnaire["subject"], questionnaire["condition"], questionnaire["effectiveness"],
+                        strict=True)]
+    frame = study_frame(store.trials(), ratings, failed_time=failed_time)
+    if questionnaire is not None and "tlx_raw" in questionnaire:
+        frame = frame.merge(questionnaire[["subject", "condition", "tlx_raw"]], on=["subject", "condition"],
+                            how="left")
+    return frame, questionnaire
+
+
+def analyze_store(store: Any, failed_time: str = "duration") -> dict[str, Any]:
+    """:func:`analyze_frame` of a :class:`~hsc.study.store.StudyStore` (with its questionnaire), plus
+    the study's identity."""
+    frame, questionnaire = store_frame(store, failed_time)
+    result = analyze_frame(frame)
+    if questionnaire is not None:
+        from hsc.study.questionnaire import preference_summary
+
+        result["questionnaire"] = {"rows": len(questionnaire), "subjects": int(questionnaire["subject"].nunique()),
+                                   "tlx": "tlx_raw" in questionnaire}
+        if "preferred" in questionnaire:
+            result["questionnaire"]["preference"] = preference_summary(questionnaire)
+    result["failed_time"] = failed_time
+    info = store.info
+    counts = store.counts()
+    keys = ("kind", "created", "package_version", "study_seed", "seed_scheme", "subjects", "practice", "timeout",
+            "param_hash", "layout", "trial_fn")
+    result["study"] = {k: info[k] for k in keys}
+    result["study"]["trials"] = counts
+    return result
