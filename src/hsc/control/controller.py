@@ -15,6 +15,7 @@ Pure computation: no simulator import, so the same object drives MuJoCo, a robot
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,7 +23,7 @@ import numpy as np
 from hsc.arm import ArmKinematics
 from hsc.conditions import Condition
 from hsc.control import _kinematic_kernels
-from hsc.control.autonomous import autonomous_arm_command
+from hsc.control.autonomous import BUILTIN_B_TASKS, ArmBTask, autonomous_arm_command
 from hsc.control.guard import all_finite, bounded_vector, check_feature, guard_outputs
 from hsc.control.guidance import guidance_force, saturated
 from hsc.control.interface_map import InterfaceMap, interface_map
@@ -111,6 +112,8 @@ class SharedController:
             the named device with ``device_force_cap``).
         control_period: T [s] between two calls of :meth:`step` (default 0.01, the paper's 100 Hz); the
             acceleration and jerk limits and the stiffness bound b / T hold at this rate.
+        b_tasks: arm B's primary tasks, stacked (hsc.control.autonomous; default: eq 7's visual
+            servoing alone, ``BUILTIN_B_TASKS``).
 
     The controller has state: the near/far phase and, per arm, the previous tick's command and
     acceleration (the rate limits). :meth:`reset` clears it (the arms are then taken to be at rest).
@@ -118,8 +121,9 @@ class SharedController:
 
     def __init__(self, system: DualArmSystem, condition: Condition, *, intrinsics: CameraIntrinsics | None = None,
                  R_world_master: np.ndarray | None = None, device: DeviceProfile | None = None,
-                 control_period: float = DEFAULT_CONTROL_PERIOD) -> None:
+                 control_period: float = DEFAULT_CONTROL_PERIOD, b_tasks: Sequence[ArmBTask] | None = None) -> None:
         self.system, self.condition = system, condition
+        self.b_tasks = tuple(b_tasks) if b_tasks is not None else BUILTIN_B_TASKS
         self.params = system.params.control
         self.intrinsics = intrinsics or CameraIntrinsics()
         R = None if R_world_master is None else np.asarray(R_world_master, dtype=float)
@@ -179,7 +183,8 @@ class SharedController:
             feature = Feature(x, y, Z, feature_status)
         else:
             raise InvalidConfiguration("observation needs target_b (a world point) or feature_b (a measurement)")
-        b = autonomous_arm_command(feature, kin_b, cost.grad_b, system.arm_b.qdot_max, self.params, self.k_B2)
+        b = autonomous_arm_command(feature, kin_b, cost.grad_b, system.arm_b.qdot_max, self.params, self.k_B2,
+                                   self.b_tasks)
 
         if self.condition.shared_control:
             dx, dy, dz = (kin_a.T_world_tool[:3, 3] - p_object).tolist()
