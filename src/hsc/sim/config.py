@@ -17,24 +17,35 @@ servo bandwidth and damping ratio and the joint-space inertia at the zero config
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from hsc.errors import InvalidParameter
 from hsc.validation import require_positive
+
+MIN_PHYSICS_HZ = 1000.0  # [Hz] normal use: 2 kHz gives the same outcomes (docs/simulation.md, "Rates")
+# [Hz] the coarsest physics measured sound (with allow_coarse_physics): OBJECT_SOLREF's 2 ms contact time
+# constant is raised by MuJoCo to 2 physics steps, so coarser physics softens the grip contacts further
+COARSEST_PHYSICS_HZ = 200.0
 
 
 @dataclass(frozen=True)
 class SimRates:
     """Loop rates [Hz]: controller (paper: 100 Hz), haptic master, physics.
 
-    ``physics_hz`` must be >= 1000 and an integer multiple of ``control_hz``; ``master_hz`` an
-    integer multiple of ``control_hz`` too, so every control period holds whole physics and
-    master ticks.
+    ``physics_hz`` must be >= MIN_PHYSICS_HZ (1 kHz) and an integer multiple of ``control_hz``;
+    ``master_hz`` an integer multiple of ``control_hz`` too, so every control period holds whole
+    physics and master ticks.
+
+    ``allow_coarse_physics=True`` admits physics down to COARSEST_PHYSICS_HZ, for parameter
+    searches only (:meth:`for_search`; its effect on the trial metrics is measured in
+    docs/simulation.md, "Coarse physics for searches"). It is a permission, not a setting of the
+    physics: it is left out of ``repr`` (so of the trials' ``param_hash``) and of equality.
     """
 
     control_hz: float = 100.0  # [Hz] sec. IV-A
     master_hz: float = 1000.0  # [Hz]
     physics_hz: float = 1000.0  # [Hz] (2 kHz gives the same tracking, contacts and grasp; docs/simulation.md)
+    allow_coarse_physics: bool = field(default=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("control_hz", "master_hz", "physics_hz"):
@@ -42,13 +53,30 @@ class SimRates:
             if isinstance(value, bool):
                 raise InvalidParameter(f"SimRates.{name} must be a number, got {value!r}")
             require_positive("SimRates", name, value)
-        if self.physics_hz < 1000.0:
-            raise InvalidParameter(f"SimRates.physics_hz must be >= 1000 Hz, got {self.physics_hz!r}")
+        if not isinstance(self.allow_coarse_physics, bool):
+            raise InvalidParameter(f"SimRates.allow_coarse_physics must be a bool, got {self.allow_coarse_physics!r}")
+        if self.physics_hz < MIN_PHYSICS_HZ and not self.allow_coarse_physics:
+            raise InvalidParameter(f"SimRates.physics_hz must be >= {MIN_PHYSICS_HZ:g} Hz, got {self.physics_hz!r} "
+                                   "(coarser physics for searches only: allow_coarse_physics=True)")
+        if self.physics_hz < COARSEST_PHYSICS_HZ:
+            raise InvalidParameter(f"SimRates.physics_hz must be >= {COARSEST_PHYSICS_HZ:g} Hz even with "
+                                   f"allow_coarse_physics, got {self.physics_hz!r}")
         for name in ("physics_hz", "master_hz"):
             ratio = getattr(self, name) / self.control_hz
             if ratio < 1.0 or abs(ratio - round(ratio)) > 1e-9 * ratio:
                 raise InvalidParameter(f"SimRates.{name} ({getattr(self, name)!r} Hz) must be an integer "
                                        f"multiple of control_hz ({self.control_hz!r} Hz)")
+
+    @classmethod
+    def for_search(cls, physics_hz: float = 500.0) -> SimRates:
+        """Default rates with coarser physics (default 500 Hz, 5 steps per control period) for
+        ``hsc tune``'s trials; not for studies or teleoperation (docs/simulation.md)."""
+        return cls(physics_hz=physics_hz, allow_coarse_physics=True)
+
+    @property
+    def coarse(self) -> bool:
+        """Physics below the normal floor (only with ``allow_coarse_physics``)."""
+        return self.physics_hz < MIN_PHYSICS_HZ
 
     @property
     def control_dt(self) -> float:
