@@ -34,6 +34,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     tune.add_argument("--conditions", default="SHR,THR", help="conditions of the search (default SHR,THR)")
     tune.add_argument("--seed", type=int, default=0, help="population seed of the search (default 0)")
     tune.add_argument("--timeout", type=float, default=60.0, help="simulated seconds per trial (default 60)")
+    tune.add_argument("--physics-hz", type=float, default=None, metavar="HZ",
+                      help="physics rate of the search's trials (default 1000; down to 200 for a faster, coarser "
+                      "search, e.g. 500; the final validation always runs at 1000; docs/simulation.md)")
     tune.add_argument("--mode", choices=("weighted", "pareto"), default="weighted",
                       help="one weighted score (default) or the Pareto front of the weighted objectives")
     tune.add_argument("--weights", help="NAME=W,... over completion_time, collisions, cue_roughness, peak_force, "
@@ -51,6 +54,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hsc.sim.config import SimRates
     from hsc.study.pool import StudyInterrupted
     from hsc.tune import TuneConfig, default_space, load_space, run_tune
     from hsc.tune.objectives import DEFAULT_WEIGHTS
@@ -70,11 +74,14 @@ def run(args: argparse.Namespace) -> int:
         c.strip() for c in args.conditions.split(",") if c.strip()), population=args.population, seed=args.seed,
         timeout=args.timeout, mode=args.mode, weights=parse_weights(args.weights) if args.weights else
         dict(DEFAULT_WEIGHTS), sampler_seed=args.sampler_seed, trial_fn_override=args.trial_fn)
+    # --physics-hz is the opt-in to coarse physics; the validation below runs at the default rates
+    rates = None if args.physics_hz is None else SimRates(physics_hz=args.physics_hz, allow_coarse_physics=True)
     print(f"hsc tune: base parameters {label}; {len(space.knobs)} knobs, {len(config.subjects)} subjects x "
-          f"{len(config.conditions)} conditions per point, objectives {', '.join(config.objectives)} ({config.mode})")
+          f"{len(config.conditions)} conditions per point, objectives {', '.join(config.objectives)} ({config.mode})"
+          + ("" if rates is None else f"; physics {rates.physics_hz:g} Hz"))
     try:
         summary = run_tune(args.out, args.points, config, space=space, base=base, executor=args.executor,
-                           workers=args.workers, address=args.address)
+                           workers=args.workers, address=args.address, rates=rates)
     except StudyInterrupted as exc:
         print(f"hsc tune: {exc}", file=sys.stderr)
         return 1
@@ -97,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         from hsc.tune.validate import validate
 
         print(f"validating on {args.validate_subjects} held-out subjects (seed {args.validate_seed}), tuned and "
-              "base sets, all eight conditions")
+              "base sets, all eight conditions, default rates")
         validate(args.out, SystemParams.load(summary.best_file), base, subjects=args.validate_subjects,
                  seed=args.validate_seed, trial_fn=config.trial_fn, executor=args.executor, workers=args.workers,
                  address=args.address, progress=True)

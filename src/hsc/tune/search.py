@@ -87,10 +87,12 @@ class TuneConfig:
     def trial_fn(self) -> str:
         return self.trial_fn_override or POPULATION_TRIAL_FN[self.population] or DEFAULT_TRIAL_FN
 
-    def to_json(self, space: SearchSpace, base: SystemParams) -> str:
+    def to_json(self, space: SearchSpace, base: SystemParams, rates: dict[str, Any] | None = None) -> str:
         data = asdict(self)
         data["space"] = [asdict(k) for k in space.knobs]
         data["base"] = base.to_dict()
+        if rates is not None:  # absent at the default rates: the folders of earlier searches still match
+            data["rates"] = rates
         return json.dumps(data, sort_keys=True)
 
 
@@ -141,9 +143,16 @@ def _jobs(config: TuneConfig, params: SystemParams, number: int, layout: str | N
     return jobs
 
 
-def _open_study(optuna: Any, folder: Path, config: TuneConfig, space: SearchSpace, base: SystemParams) -> Any:
+def _is_default(rates: dict[str, Any]) -> bool:
+    from hsc.sim.config import SimRates  # not at import: it loads the MuJoCo plant
+
+    return SimRates(**rates) == SimRates()
+
+
+def _open_study(optuna: Any, folder: Path, config: TuneConfig, space: SearchSpace, base: SystemParams,
+                rates: dict[str, Any] | None) -> Any:
     storage = optuna.storages.RDBStorage(f"sqlite:///{(folder / STORAGE_FILE).resolve()}")
-    signature = config.to_json(space, base)
+    signature = config.to_json(space, base, rates)
     directions = ["minimize"] * (1 if config.mode == "weighted" else len(config.objectives))
     names = [s.study_name for s in optuna.study.get_all_study_summaries(storage)]
     sampler = optuna.samplers.TPESampler(seed=config.sampler_seed, multivariate=True, n_startup_trials=8)
@@ -180,7 +189,12 @@ def run_tune(out_dir: str | Path, n_trials: int, config: TuneConfig | None = Non
              space: SearchSpace | None = None, base: SystemParams | None = None, executor: str = "local",
              workers: int | None = None, address: str | None = None, layout: str | Path | None = None,
              rates: Any = None) -> TuneSummary:
-    """Run (or resume) a search of ``n_trials`` points in ``out_dir`` (module docstring)."""
+    """Run (or resume) a search of ``n_trials`` points in ``out_dir`` (module docstring).
+
+    ``rates`` (a SimRates or its dict; default the trials' own, 1 kHz physics) are the loop rates of
+    every trial of the search, e.g. ``SimRates.for_search()`` for 500 Hz physics; they are part of
+    the folder's settings, so a resume must give the same.
+    """
     if isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 1:
         raise InvalidParameter(f"the number of points must be an integer >= 1, got {n_trials!r}")
     optuna = _optuna()
@@ -195,10 +209,12 @@ def run_tune(out_dir: str | Path, n_trials: int, config: TuneConfig | None = Non
     folder.mkdir(parents=True, exist_ok=True)
     layout_path = None if layout is None else str(Path(layout).resolve())
     rates_json = rates_dict(rates)
+    if rates_json is not None and _is_default(rates_json):
+        rates_json = None  # the default rates, given explicitly: the same search
     lock = _lock(folder)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
-        study = _open_study(optuna, folder, config, space, base)
+        study = _open_study(optuna, folder, config, space, base, rates_json)
         recovered = _recover(optuna, study)
         done_states = (optuna.trial.TrialState.COMPLETE,)
         ran = 0
@@ -244,13 +260,13 @@ def run_tune(out_dir: str | Path, n_trials: int, config: TuneConfig | None = Non
                     else:
                         study.tell(trial, [objective_values[n] for n in config.objectives])
                     log.info("point %d: %s", number, ", ".join(f"{n} {v:.4g}" for n, v in objective_values.items()))
-        return _finish(optuna, study, folder, config, space, base, ran, recovered)
+        return _finish(optuna, study, folder, config, space, base, ran, recovered, rates_json)
     finally:
         lock.close()
 
 
 def _finish(optuna: Any, study: Any, folder: Path, config: TuneConfig, space: SearchSpace, base: SystemParams,
-            ran: int, recovered: int) -> TuneSummary:
+            ran: int, recovered: int, rates: dict[str, Any] | None) -> TuneSummary:
     states = optuna.trial.TrialState
     complete = study.get_trials(deepcopy=False, states=(states.COMPLETE,))
     failed = study.get_trials(deepcopy=False, states=(states.FAIL,))
@@ -270,20 +286,23 @@ def _finish(optuna: Any, study: Any, folder: Path, config: TuneConfig, space: Se
         (folder / "pareto").mkdir(exist_ok=True)
         for trial in front:
             path = folder / "pareto" / f"point-{trial.number}.toml"
-            _write_params(path, space.apply(base, trial.params), trial, config)
+            _write_params(path, space.apply(base, trial.params), trial, config, rates)
             pareto_files.append(path)
         best = min(front, key=score)
     else:
         best = study.best_trial
     best_file = folder / "best.toml"
-    _write_params(best_file, space.apply(base, best.params), best, config)
+    _write_params(best_file, space.apply(base, best.params), best, config, rates)
     values = {n: float(best.user_attrs[n]) for n in config.objectives}
     return TuneSummary(folder, len(complete), len(failed), ran, values, best_file, pareto_files, recovered)
 
 
-def _write_params(path: Path, params: SystemParams, trial: Any, config: TuneConfig) -> None:
+def _write_params(path: Path, params: SystemParams, trial: Any, config: TuneConfig,
+                  rates: dict[str, Any] | None) -> None:
     lines = [f"# Parameter set found by hsc tune (point {trial.number}; population {config.population}, "
              f"subjects {list(config.subjects)}, conditions {list(config.conditions)}, seed {config.seed})."]
+    if rates is not None:
+        lines.append(f"# Scored with physics at {rates['physics_hz']:g} Hz (the scores below are at that rate).")
     lines += [f"# {n} = {trial.user_attrs[n]:.6g}" for n in config.objectives]
     tmp = path.with_suffix(".toml.tmp")
     tmp.write_text("\n".join(lines) + "\n\n" + params.to_toml())
