@@ -33,3 +33,13 @@ def bowl_trial(condition: Any, subject: int = 0, seed: int = 0, *, system: Any =
                           "duration": min(completion, timeout), "collisions": 0, "path_length": path,
                           "peak_force": 2.0 * params.control.k_M, "min_distance": 0.05, "condition": str(condition),
                           "subject": subject})
+
+
+RATES_SEEN: list[Any] = []  # the rates every call of rates_trial got, in order (executor "serial" only)
+
+
+def rates_trial(condition: Any, subject: int = 0, seed: int = 0, *, system: Any = None, params: Any = None,
+                rates: Any = None, timeout: float = 120.0) -> StandinResult:
+    """bowl_trial that records the loop rates it is given (None: the trial's defaults)."""
+    RATES_SEEN.append(rates)
+    return bowl_trial(condition, subject, seed, system=system, params=params, rates=rates, timeout=timeout)
