@@ -1,6 +1,7 @@
 """Benchmark: one control period of the MuJoCo plant (``Plant.step``: command checks, all physics
 substeps with contact sampling, the state snapshot) at the default rates (``SimRates()``: 100 Hz
-control, 1 kHz physics unless ``--physics-hz`` says otherwise), paper scene. The arms follow
+control, 1 kHz physics unless ``--physics-hz`` says otherwise; below 1 kHz as the coarse physics of
+searches, ``SimRates(allow_coarse_physics=True)``), paper scene. The arms follow
 smooth joint-velocity commands around the ``pregrasp`` configuration, the fingers close and
 open, the objects rest on the belt. Prints p50/p99 of ``step``, the real-time factor (simulated
 time / wall time) and how much of a step is MuJoCo's own ``mj_step`` (its engine timer) and how
@@ -36,7 +37,7 @@ def main() -> None:
     mode.add_argument("--compare", action="store_true", help="rollout and step-by-step plants interleaved")
     args = parser.parse_args()
     system = hsc.paper_system()
-    rates = SimRates(physics_hz=args.physics_hz)
+    rates = SimRates(physics_hz=args.physics_hz, allow_coarse_physics=args.physics_hz < SimRates().physics_hz)
     modes = [True, False] if args.compare else [not args.step_by_step]
     plants = [Plant(system, rates, rollout=rollout) for rollout in modes]
     q_a, q_b = system.configuration("pregrasp")

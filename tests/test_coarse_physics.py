@@ -19,13 +19,14 @@ def test_coarse_physics_needs_the_explicit_opt_in():
     message = str(refused.value)
     assert "\n" not in message and "allow_coarse_physics=True" in message and "1000 Hz" in message
     rates = SimRates.for_search()
-    assert rates.physics_hz == 500.0 and rates.substeps == 5 and rates.coarse and rates.allow_coarse_physics
-    assert SimRates(physics_hz=COARSEST_PHYSICS_HZ, allow_coarse_physics=True).substeps == 2
-    assert not SimRates().coarse and SimRates().physics_hz == MIN_PHYSICS_HZ
-    with pytest.raises(InvalidParameter, match=r"must be >= 200 Hz even with allow_coarse_physics, got 100.0"):
-        SimRates.for_search(100.0)
+    assert rates.physics_hz == 500.0 and rates.substeps == 5 and rates.allow_coarse_physics
+    assert SimRates(physics_hz=600.0, allow_coarse_physics=True).substeps == 6
+    assert SimRates().physics_hz == MIN_PHYSICS_HZ and not SimRates().allow_coarse_physics
+    assert COARSEST_PHYSICS_HZ == 500.0
+    with pytest.raises(InvalidParameter, match=r"must be >= 500 Hz even with allow_coarse_physics, got 400.0"):
+        SimRates.for_search(400.0)  # not measured sound (200 Hz flipped 15 of 48 outcomes)
     with pytest.raises(InvalidParameter, match="integer multiple of control_hz"):
-        SimRates.for_search(250.0)  # 2.5 physics steps per 10 ms period
+        SimRates.for_search(550.0)  # 5.5 physics steps per 10 ms period
     with pytest.raises(InvalidParameter, match="allow_coarse_physics must be a bool"):
         SimRates(physics_hz=500.0, allow_coarse_physics=1)  # type: ignore[arg-type]
     # a permission, not physics: the default rates' repr (in every trial's param_hash) is unchanged
@@ -33,16 +34,15 @@ def test_coarse_physics_needs_the_explicit_opt_in():
     assert SimRates(allow_coarse_physics=True) == SimRates()
 
 
-@pytest.mark.parametrize("physics_hz", [500.0, COARSEST_PHYSICS_HZ])
-def test_a_trial_at_coarse_physics_grasps_and_lifts(physics_hz):
-    """SHR, subject 0 lifts the cube at 10.30 s at 1 kHz; the coarse plant does the same within 0.1 s."""
+def test_a_trial_at_coarse_physics_grasps_and_lifts():
+    """SHR, subject 0 lifts the cube at 10.30 s at 1 kHz; at 500 Hz within 0.1 s of that."""
     from hsc.trial import run_trial
 
     timesteps = set()
-    result = run_trial("SHR", 0, 0, rates=SimRates.for_search(physics_hz), timeout=14.0,
+    result = run_trial("SHR", 0, 0, rates=SimRates.for_search(), timeout=14.0,
                        frame_callback=lambda plant, t: timesteps.add(plant.model.opt.timestep))
     m = result.metrics
-    assert timesteps == {1.0 / physics_hz}  # the plant did run at the coarse rate
+    assert timesteps == {0.002}  # the plant did run at the coarse rate
     assert m["success"] and m["reason"] != "timeout" and abs(m["completion_time"] - 10.30) < 0.1
     assert m["collisions"] == 0 and 3.0 < m["peak_force"] < 4.0
 
@@ -72,9 +72,9 @@ def test_hsc_tune_physics_hz_reaches_the_search_trials_but_not_the_validation(tm
     assert "physics 500 Hz" in out and "default rates" in out
     assert "# Scored with physics at 500 Hz" in (tmp_path / "t" / "best.toml").read_text()
     # a rate the plant refuses is one line and exit 2
-    code = main(["tune", str(tmp_path / "bad"), "--physics-hz", "150", "--trial-fn", "tune_standin:rates_trial"])
+    code = main(["tune", str(tmp_path / "bad"), "--physics-hz", "200", "--trial-fn", "tune_standin:rates_trial"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and "200 Hz" in err[0]
+    assert code == 2 and len(err) == 1 and ">= 500 Hz" in err[0]
 
 
 def test_the_physics_rate_is_part_of_a_search_folder(tmp_path, standin):

@@ -35,8 +35,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     tune.add_argument("--seed", type=int, default=0, help="population seed of the search (default 0)")
     tune.add_argument("--timeout", type=float, default=60.0, help="simulated seconds per trial (default 60)")
     tune.add_argument("--physics-hz", type=float, default=None, metavar="HZ",
-                      help="physics rate of the search's trials (default 1000; down to 200 for a faster, coarser "
-                      "search, e.g. 500; the final validation always runs at 1000; docs/simulation.md)")
+                      help="physics rate of the search's trials (default 1000; 500 for a faster, coarser search; the "
+                      "final validation always runs at 1000; docs/simulation.md)")
     tune.add_argument("--mode", choices=("weighted", "pareto"), default="weighted",
                       help="one weighted score (default) or the Pareto front of the weighted objectives")
     tune.add_argument("--weights", help="NAME=W,... over completion_time, collisions, cue_roughness, peak_force, "

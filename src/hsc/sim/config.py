@@ -23,9 +23,9 @@ from hsc.errors import InvalidParameter
 from hsc.validation import require_positive
 
 MIN_PHYSICS_HZ = 1000.0  # [Hz] normal use: 2 kHz gives the same outcomes (docs/simulation.md, "Rates")
-# [Hz] the coarsest physics measured sound (with allow_coarse_physics): OBJECT_SOLREF's 2 ms contact time
-# constant is raised by MuJoCo to 2 physics steps, so coarser physics softens the grip contacts further
-COARSEST_PHYSICS_HZ = 200.0
+# [Hz] the coarsest physics measured sound (with allow_coarse_physics): at 500 Hz 48 trials kept every
+# success and 47 of 48 collision counts; at 200 Hz 15 of 48 outcomes flipped (docs/simulation.md)
+COARSEST_PHYSICS_HZ = 500.0
 
 
 @dataclass(frozen=True)
@@ -68,15 +68,10 @@ class SimRates:
                                        f"multiple of control_hz ({self.control_hz!r} Hz)")
 
     @classmethod
-    def for_search(cls, physics_hz: float = 500.0) -> SimRates:
+    def for_search(cls, physics_hz: float = COARSEST_PHYSICS_HZ) -> SimRates:
         """Default rates with coarser physics (default 500 Hz, 5 steps per control period) for
         ``hsc tune``'s trials; not for studies or teleoperation (docs/simulation.md)."""
         return cls(physics_hz=physics_hz, allow_coarse_physics=True)
-
-    @property
-    def coarse(self) -> bool:
-        """Physics below the normal floor (only with ``allow_coarse_physics``)."""
-        return self.physics_hz < MIN_PHYSICS_HZ
 
     @property
     def control_dt(self) -> float:

@@ -7,7 +7,9 @@ the eight conditions, both sets), the mean difference with a 95 % t interval and
 signed-rank test; per set, the study's own repeated-measures ANOVA (control x arm B) as
 ``hsc analyze`` reports it, so one sees whether the tuned set keeps the paper's effects.
 Success is compared as the number of successful trials (McNemar's exact test on the paired
-trials). Written to ``OUT/validation/report.md`` and ``report.json``.
+trials). Both studies run at the default loop rates, also after a search with coarser physics
+(``hsc tune --physics-hz``), so the result compares with any other study. Written to
+``OUT/validation/report.md`` and ``report.json``.
 """
 
 from __future__ import annotations
