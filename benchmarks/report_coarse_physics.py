@@ -5,7 +5,9 @@ per physics rate, with ``SimRates(physics_hz=HZ, allow_coarse_physics=True)`` be
 prints a Markdown report: per rate and condition the successes, the mean completion time of the
 successful trials, the collision events, A's path length and the peak cue force; the paired
 differences against 1 kHz (same subject and condition); and the wall time per trial (median and
-mean, the trials of all rates interleaved on the same workers, so machine load hits them alike).
+mean, and the wall time per simulated second, whose ratio is the speed-up; the trials of all rates
+are interleaved on the same workers, so machine load hits them alike). Rates below 1 kHz run with
+``allow_coarse_physics=True``, so no lower than ``COARSEST_PHYSICS_HZ``.
 ``--json FILE`` also writes the raw rows.
 
     python benchmarks/report_coarse_physics.py [--subjects 6] [--rates 1000,500] [--workers 2]
@@ -95,14 +97,20 @@ def report(rows: list[dict[str, Any]], rates: list[float], conditions: list[str]
         lines += ["", f"Success differs in {len(flips)} of {len(pairs)} pairs"
                   + (f" ({', '.join(f'{c} {s}' for c, s in flips)})" if flips else "")
                   + f"; the collision count is the same in {same}."]
+    # trials of another rate can last longer in simulated time: the speed-up compares wall per simulated second
     lines += ["", "## Wall time per trial", "", "| physics | median [s] | mean [s] | simulated [s] (mean) | "
-              "speed-up of the mean |", "|---|---|---|---|---|"]
-    base_mean = _mean([r["wall_time"] for r in rows if r["physics_hz"] == ref and "error" not in r])
+              "wall per simulated second | speed-up |", "|---|---|---|---|---|---|"]
+
+    def per_second(hz: float) -> float:
+        rs = [r for r in rows if r["physics_hz"] == hz and "error" not in r]
+        return sum(r["wall_time"] for r in rs) / sum(r["duration"] for r in rs)
+
     for hz in rates:
         rs = [r for r in rows if r["physics_hz"] == hz and "error" not in r]
         wall = [r["wall_time"] for r in rs]
         lines.append(f"| {hz:g} Hz | {_fmt(float(np.median(wall)))} | {_fmt(_mean(wall))} | "
-                     f"{_fmt(_mean([r['duration'] for r in rs]))} | {base_mean / _mean(wall):.2f}x |")
+                     f"{_fmt(_mean([r['duration'] for r in rs]))} | {per_second(hz):.3f} | "
+                     f"{per_second(ref) / per_second(hz):.2f}x |")
     return "\n".join(lines) + "\n"
 
 
