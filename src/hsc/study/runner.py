@@ -109,7 +109,11 @@ def rates_dict(rates: Any) -> dict[str, Any] | None:
         from hsc.sim.config import SimRates
 
         rates = SimRates(**rates)  # validates
-    return asdict(rates)
+    data = asdict(rates)
+    if not data.get("allow_coarse_physics", False):
+        # the opt-in is recorded only when used, so folders made before it existed still resume
+        data.pop("allow_coarse_physics", None)
+    return data
 
 
 # planned trials a study may have unless asked for more: 12,500 subjects, far beyond any real study,
