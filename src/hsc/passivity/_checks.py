@@ -1,4 +1,5 @@
-"""Argument checks of hsc.passivity: finite numbers, arrays of the expected shape, gains; a clear
+"""Argument checks of hsc.passivity beyond hsc.validation's (whose finite_matrix it uses): arrays of
+any size, vectors of a free length, a square matrix given by its diagonal, gains; a clear
 InvalidConfiguration (shape, finiteness) or InvalidParameter (a gain's range), never a NaN."""
 
 from __future__ import annotations
@@ -8,6 +9,9 @@ import math
 import numpy as np
 
 from hsc.errors import InvalidConfiguration, InvalidParameter
+from hsc.validation import finite_matrix
+
+__all__ = ["checked_gain", "finite_array", "finite_matrix", "finite_scalar", "finite_vector", "square_matrix"]
 
 
 def finite_array(value: object, what: str) -> np.ndarray:
@@ -17,15 +21,6 @@ def finite_array(value: object, what: str) -> np.ndarray:
         raise InvalidConfiguration(f"{what} must be an array of numbers: {exc}") from exc
     if not np.all(np.isfinite(array)):
         raise InvalidConfiguration(f"{what} has non-finite entries")
-    return array
-
-
-def finite_matrix(value: object, rows: int | None, cols: int | None, what: str) -> np.ndarray:
-    array = finite_array(value, what)
-    if array.ndim != 2 or (rows is not None and array.shape[0] != rows) or (
-            cols is not None and array.shape[1] != cols):
-        expected = f"({'n' if rows is None else rows}, {'m' if cols is None else cols})"
-        raise InvalidConfiguration(f"{what} must have shape {expected}, got {array.shape}")
     return array
 
 
