@@ -1,5 +1,5 @@
-"""The import graph of src/hsc: no cycle (lazy imports inside functions count too), and no module
-imports one that stands above it in the layering of docs/architecture.md."""
+"""The shape of src/hsc: no import cycle (lazy imports inside functions count too), no module
+importing one that stands above it in the layering of docs/architecture.md, no file over 500 lines."""
 
 from __future__ import annotations
 
@@ -115,3 +115,9 @@ def test_the_checks_see_a_cycle_and_an_upward_import():
     graph = import_graph()
     assert "hsc.devices.profiles" in graph["hsc.params"]  # the graph is read: params names a device
     assert layer_of("hsc.trial") > layer_of("hsc.sim.plant")
+
+
+def test_no_source_file_is_over_500_lines():
+    long = {str(p.relative_to(SRC)): n for p in (SRC / "hsc").rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 500}
+    assert long == {}

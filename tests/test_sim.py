@@ -630,11 +630,12 @@ def test_rollout_of_a_period_is_identical_to_stepping_one_by_one(system: hsc.Dua
 
 
 def test_a_period_rolls_out_only_when_no_limit_stop_can_act() -> None:
-    """The rollout's condition (hsc.sim.plant._clear_of_limits) against the ramp itself, for targets near
+    """The rollout's condition (hsc.sim.servo_ramp.clear_of_limits) against the ramp itself, for targets near
     a limit moving at up to 2 rad/s either way: when it lets a period roll out, every substep's target
     and the end of the ramp stay inside the limits, so neither the landing of the ramp nor the
     per-substep stop would change a command; it refuses only periods that come within the bound."""
-    from hsc.sim.plant import LIMIT_MARGIN, _clear_of_limits
+    from hsc.sim.servo_ramp import LIMIT_MARGIN
+    from hsc.sim.servo_ramp import clear_of_limits as _clear_of_limits
 
     rng = np.random.default_rng(3)
     T, n_sub = 0.01, 10

@@ -27,8 +27,6 @@ All poses are in the world frame (z up, floor z = 0, belt along x), SI units.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
 
 import mujoco
 import mujoco.rollout
@@ -39,7 +37,9 @@ from hsc.errors import HscError, InvalidConfiguration, InvalidParameter, LayoutE
 from hsc.layout import SceneLayout, load_layout
 from hsc.sim.config import ServoGains, SimRates
 from hsc.sim.contacts import CONTACT_MERGE_TIME, ContactMonitor, ab_contact_bodies, geom_body_names, touches
+from hsc.sim.plant_state import PlantState
 from hsc.sim.scene import ArmIndex, ObjectIndex, Scene, build_scene, set_arm_configuration
+from hsc.sim.servo_ramp import LIMIT_MARGIN, clear_of_limits
 from hsc.system import DualArmSystem, system_from_layout
 from hsc.validation import finite_number, nonnegative_number
 from hsc.vision import CameraIntrinsics
@@ -49,54 +49,8 @@ __all__ = ["Plant", "PlantState", "ServoGains", "SimRates"]
 _WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS,
              mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL, mujoco.mjtWarning.mjWARN_INERTIA)
 KINEMATIC_TOLERANCE = 1e-9  # [m], [-]: largest MuJoCo-Pinocchio tool-pose difference accepted at build
-# a rollout runs a control period only while every servo target stays this far inside its limits [rad]
-LIMIT_MARGIN = 1e-9
 _FULL_PHYSICS = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)  # a rollout's initial state
 _USER_INPUTS = int(mujoco.mjtState.mjSTATE_USER)  # a rollout's per-step inputs: ctrl (first), applied forces, ...
-
-
-@dataclass(frozen=True)
-class PlantState:
-    """Snapshot of the plant after a control period (arrays are read-only copies).
-
-    Joint vectors are (n,) in Pinocchio's joint order [rad, rad/s]; ``q_ref_*`` are the servo
-    targets. Poses ``T_world_*`` are (4, 4). ``gripper_opening`` [m] is the sum of A's finger
-    joint positions (the gap between the pads of the generated gripper). Contacts are the
-    ground truth of MuJoCo (module :mod:`hsc.sim.contacts`): ``new_ab_contacts`` A-B collision
-    events started during this period, ``ab_contact_events`` since ``reset``, ``ab_in_contact``
-    whether A and B touch at the end of the period and ``ab_contact_bodies`` which bodies.
-    "Cube" is the object A grasps and "parallelepiped" B's target: the layout's ``[roles]``
-    (those names in the paper scene). Cube: ``cube_lifted_height`` [m] is its centre height above
-    its resting (layout) height,
-    ``cube_clearance`` [m] the height of its lowest corner above the belt top, ``cube_in_gripper``
-    whether it touches both fingers.
-    """
-
-    t: float
-    q_a: np.ndarray
-    q_b: np.ndarray
-    qdot_a: np.ndarray
-    qdot_b: np.ndarray
-    q_ref_a: np.ndarray
-    q_ref_b: np.ndarray
-    T_world_cube: np.ndarray
-    T_world_parallelepiped: np.ndarray | None
-    object_poses: Mapping[str, np.ndarray]
-    gripper_opening: float
-    gripper_closed: bool
-    new_ab_contacts: int
-    ab_contact_events: int
-    ab_in_contact: bool
-    ab_contact_bodies: tuple[tuple[str, str], ...]
-    cube_lifted_height: float
-    cube_clearance: float
-    cube_in_gripper: bool
-    conveyor_speed: float = 0.0  # [m/s]
-
-    def cube_grasped_and_lifted(self, min_height: float = 0.05) -> bool:
-        """Task success (sec. IV-A, "the object is lifted from the ground"): the cube touches both
-        fingers and its bottom is at least ``min_height`` [m] above the belt top."""
-        return self.cube_in_gripper and self.cube_clearance >= min_height
 
 
 class Plant:
@@ -281,7 +235,7 @@ class Plant:
             q_ref = act[act_at]
             # far from the limits (every target stays LIMIT_MARGIN inside them over the period whatever
             # MuJoCo's rounding) none of the limit stops below can act: then one rollout runs the period
-            clear = self._roller is not None and _clear_of_limits(
+            clear = self._roller is not None and clear_of_limits(
                 q_ref.tolist(), v_prev.tolist(), v.tolist(), T, self._q_min_inside, self._q_max_inside)
             if not clear:
                 # near a limit the end of the ramp is lowered so the target lands on it (never reversed)
@@ -503,19 +457,6 @@ def _check_same_arm(arm: Arm, index: ArmIndex) -> None:
         raise ModelError(f"arm {arm.name!r}: Pinocchio joints {arm.joint_names} differ from the MuJoCo chain {names}")
     if not (np.allclose(arm.q_min, index.q_min) and np.allclose(arm.q_max, index.q_max)):
         raise ModelError(f"arm {arm.name!r}: joint limits of Pinocchio and MuJoCo differ")
-
-
-def _clear_of_limits(q_ref: list[float], v_prev: list[float], v: list[float], T: float,
-                     q_min_inside: list[float], q_max_inside: list[float]) -> bool:
-    """Whether every servo target stays strictly within ``[q_min_inside, q_max_inside]`` [rad] over a
-    control period of T [s] whose velocity reference ramps from ``v_prev`` to ``v`` [rad/s]: a ramp
-    moves the target at most ``T max(v_prev, v, 0)`` up and ``T min(v_prev, v, 0)`` down from
-    ``q_ref``. Python floats: for a dozen joints a loop beats a dozen small NumPy calls."""
-    for q, a, b, lo, hi in zip(q_ref, v_prev, v, q_min_inside, q_max_inside, strict=True):
-        up, down = (a, b) if a > b else (b, a)
-        if (up > 0.0 and q + T * up >= hi) or (down < 0.0 and q + T * down <= lo) or not lo < q < hi:
-            return False
-    return True
 
 
 _ZERO_ONE = np.array([0.0, 1.0])
