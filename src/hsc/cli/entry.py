@@ -23,12 +23,12 @@ EXAMPLES: dict[str | None, tuple[str, ...]] = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    import hsc
+    from hsc._version import __version__
 
     parser = argparse.ArgumentParser(prog="hsc", description="Haptic shared control of two arms sharing a workspace "
                                      "(the paper's method in simulation and on robots). `hsc COMMAND --help` for "
                                      "each command.", epilog=epilog(EXAMPLES[None]), formatter_class=HelpFormatter)
-    parser.add_argument("--version", action="version", version=f"hsc {hsc.__version__}")
+    parser.add_argument("--version", action="version", version=f"hsc {__version__}")
     parser.add_argument("--log-level", choices=("debug", "info", "warning", "error"), default="info",
                         help="how much the library logs on stderr")
     sub = parser.add_subparsers(dest="command", required=True)
