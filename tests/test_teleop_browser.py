@@ -2,6 +2,13 @@
 
 Skipped when Playwright or chromium is missing (``HSC_CHROMIUM`` names another chromium binary).
 One server and one browser serve the whole module; each test opens its own tab(s).
+
+The page draws with WebGL, which a headless chromium without a GPU only offers through SwiftShader
+(software), and recent chromium only with ``--enable-unsafe-swiftshader`` (Playwright passes it too,
+named here so the tests do not depend on that). Software WebGL on a
+loaded 2-core machine renders the page at 1-3 frames/s, and the viser client handles server
+messages once per frame: every wait on the page is therefore a wait for a state with a deadline
+of tens of seconds, never a fixed sleep.
 """
 
 from __future__ import annotations
@@ -30,9 +37,18 @@ from hsc.teleop.session import TeleopSession  # noqa: E402
 
 VIEWPORT = {"width": 960, "height": 640}
 SMALL_VIEWPORT = {"width": 720, "height": 480}
-# software WebGL in a headless browser answers at ~10 frames/s, so the heartbeat round trip is
-# ~0.1-0.3 s: a 0.5 s timeout keeps the tests free of spurious stops (docs/teleop.md, "Watchdog")
-TIMEOUT = 0.5
+# software WebGL on a loaded machine answers at 1-3 frames/s, so the heartbeat round trip reaches
+# 0.5 s: the longest timeout `hsc teleop` accepts keeps the tests free of spurious stops
+# (docs/teleop.md, "Watchdog"); the stalled-tab test still bounds the detection by it
+TIMEOUT = 2.0
+# [s] deadline of a state the page must reach (a click answered, a tab loaded): generous, since a
+# loaded software renderer takes seconds per round trip; a broken behaviour still fails, only later
+PAGE = 60.0
+LAUNCH_ARGS = [
+    "--headless=new", "--no-sandbox", "--disable-dev-shm-usage",
+    # WebGL in software: without it recent chromium gives a GPU-less page no WebGL context at all
+    "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+]
 
 
 def _free_port() -> int:
@@ -54,8 +70,8 @@ def _wait(condition: Callable[[], object], timeout: float, what: str, period: fl
 def app(system, tmp_path_factory) -> Iterator[TeleopApp]:
     session = TeleopSession(TeleopConfig(condition="THR", watchdog_timeout=TIMEOUT), system=system)
     params_dir = tmp_path_factory.mktemp("teleop_params")
-    # 10 scene updates per second: the headless software renderer then leaves CPU for the second tab
-    teleop = TeleopApp(session, port=_free_port(), params_dir=params_dir, params_file="tuned.toml", push_hz=10.0)
+    # 5 scene updates per second: the software renderer draws fewer than that anyway
+    teleop = TeleopApp(session, port=_free_port(), params_dir=params_dir, params_file="tuned.toml", push_hz=5.0)
     teleop.start()
     yield teleop
     teleop.stop()
@@ -64,8 +80,7 @@ def app(system, tmp_path_factory) -> Iterator[TeleopApp]:
 @pytest.fixture(scope="module")
 def browser() -> Iterator[object]:
     with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=[
-            "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"])
+        b = p.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
         yield b
         b.close()
 
@@ -77,7 +92,7 @@ def fresh(app: TeleopApp) -> TeleopApp:
     if holder is not None:
         app.session.release(holder)
     app.session.request_reset()
-    _wait(lambda: app.session.snapshot() is not None and app.session.snapshot().message == "reset", 3.0, "reset")
+    _wait(lambda: app.session.snapshot() is not None and app.session.snapshot().message == "reset", PAGE, "reset")
     return app
 
 
@@ -85,11 +100,14 @@ def _open(browser: object, app: TeleopApp, viewport: dict[str, int] = VIEWPORT) 
     """A new tab on the app; returns (page, its client id) once its GUI is up."""
     before = set(app.server.get_clients())
     page = browser.new_page(viewport=viewport)  # type: ignore[attr-defined]
-    page.goto(app.url)
-    page.get_by_text("hold by numbers").wait_for(timeout=20_000)
-    _wait(lambda: set(app.server.get_clients()) - before, 10.0, "the tab to connect")
+    page.set_default_timeout(PAGE * 1000)  # every click and fill: the page answers once per frame
+    page.goto(app.url, timeout=PAGE * 1000)
+    webgl = page.evaluate("() => !!document.createElement('canvas').getContext('webgl2')")
+    assert webgl, f"chromium gives the page no WebGL (launch flags {LAUNCH_ARGS})"
+    page.get_by_text("hold by numbers").wait_for(timeout=2 * PAGE * 1000)  # the first load compiles shaders
+    _wait(lambda: set(app.server.get_clients()) - before, PAGE, "the tab to connect")
     cid = max(set(app.server.get_clients()) - before)
-    _wait(lambda: cid in app.tabs, 5.0, "the tab's handle")
+    _wait(lambda: cid in app.tabs, PAGE, "the tab's handle")
     return page, cid
 
 
@@ -109,13 +127,13 @@ def _row_inputs(page: object, label: str) -> object:
 
 def _ticks_later(app: TeleopApp, n: int) -> object:
     start = app.session.snapshot().tick
-    _wait(lambda: app.session.snapshot().tick >= start + n, 2.0, f"{n} control ticks")
+    _wait(lambda: app.session.snapshot().tick >= start + n, 5.0, f"{n} control ticks")
     return app.session.snapshot()
 
 
 def _hold_by_numbers(page: object, app: TeleopApp, cid: int, deflection: tuple[float, float, float]) -> None:
     _row_inputs(page, "hold by numbers").first.click()
-    _wait(lambda: app.session.holder == client_holder(cid), 5.0, "the tab to hold the handle")
+    _wait(lambda: app.session.holder == client_holder(cid), PAGE, "the tab to hold the handle")
     boxes = _row_inputs(page, "deflection [m]")
     for i, value in enumerate(deflection):
         if value:
@@ -127,17 +145,26 @@ def test_page_shows_the_scene(fresh: TeleopApp, main_tab: tuple[object, int], tm
     import imageio.v3 as iio
 
     page, _ = main_tab
-    page.wait_for_timeout(1500)  # a few frames of the 3D view
     shot = tmp_path / "teleop.png"
-    page.screenshot(path=str(shot))
-    img = iio.imread(io.BytesIO(shot.read_bytes()))[..., :3].astype(int)
-    assert img.shape[:2] == (VIEWPORT["height"], VIEWPORT["width"])
-    view = img[:, : int(0.6 * VIEWPORT["width"])]  # the 3D view (the panel is on the right)
-    assert view.std() > 20.0, "the screenshot is blank"
-    r, g, b = view[..., 0], view[..., 1], view[..., 2]
-    orange = (r > 180) & (g > 90) & (g < 170) & (b < 90)  # arm A's links
-    blue = (b > 150) & (r < 110) & (g < 150)  # arm B's links
-    assert orange.sum() > 300 and blue.sum() > 300, f"arms not visible in {shot}"
+
+    def arms_drawn() -> tuple[float, int, int]:
+        """(contrast, arm A pixels, arm B pixels) of the 3D view in a fresh screenshot."""
+        page.screenshot(path=str(shot))
+        img = iio.imread(io.BytesIO(shot.read_bytes()))[..., :3].astype(int)
+        assert img.shape[:2] == (VIEWPORT["height"], VIEWPORT["width"])
+        view = img[:, : int(0.6 * VIEWPORT["width"])]  # the 3D view (the panel is on the right)
+        r, g, b = view[..., 0], view[..., 1], view[..., 2]
+        orange = (r > 180) & (g > 90) & (g < 170) & (b < 90)  # arm A's links
+        blue = (b > 150) & (r < 110) & (g < 150)  # arm B's links
+        return float(view.std()), int(orange.sum()), int(blue.sum())
+
+    # the first frames of a software renderer may still be empty: wait for the drawn scene
+    end = time.monotonic() + PAGE
+    contrast, orange, blue = arms_drawn()
+    while not (contrast > 20.0 and orange > 300 and blue > 300) and time.monotonic() < end:
+        contrast, orange, blue = arms_drawn()
+    assert contrast > 20.0, f"the screenshot is blank: {shot}"
+    assert orange > 300 and blue > 300, f"arms not visible in {shot} ({orange} and {blue} px)"
     print(f"screenshot: {shot}")
 
 
@@ -146,7 +173,7 @@ def test_dragging_the_gizmo_moves_the_gripper(fresh: TeleopApp, main_tab: tuple[
     page, cid = main_tab
     client = fresh.server.get_clients()[cid]
     _wait(lambda: np.allclose(client.camera.position, CAMERA_POSITION, atol=1e-3) and client.camera.image_width > 0,
-          5.0, "the tab's camera")
+          PAGE, "the tab's camera")
     cam = client.camera
     R_world_cam = quaternion_to_matrix(cam.wxyz)  # OpenCV camera axes: x right, y down, z forward
     focal = 0.5 * cam.image_height / np.tan(0.5 * cam.fov)  # [px]
@@ -162,14 +189,13 @@ def test_dragging_the_gizmo_moves_the_gripper(fresh: TeleopApp, main_tab: tuple[
     for i in range(1, 16):
         page.mouse.move(start[0] + (end[0] - start[0]) * i / 15, start[1] + (end[1] - start[1]) * i / 15)
         page.wait_for_timeout(20)
-    _wait(lambda: session.holder == client_holder(cid), 3.0, "the drag to grab the handle")
-    _wait(lambda: session.snapshot().u_m[0] > 0.02, 3.0, "a +x master twist from the drag")
-    page.wait_for_timeout(1000)  # hold the stick out
-    moved = session.snapshot().T_world_tcp[0, 3] - x0
+    _wait(lambda: session.holder == client_holder(cid), PAGE, "the drag to grab the handle")
+    _wait(lambda: session.snapshot().u_m[0] > 0.02, PAGE, "a +x master twist from the drag")
+    # hold the stick out until the gripper has gone 2 cm along +x (about 1 s at the drag's rate)
+    _wait(lambda: session.snapshot().T_world_tcp[0, 3] - x0 > 0.02, PAGE, "the gripper to move along +x")
     page.mouse.up()
-    _wait(lambda: session.holder is None, 3.0, "the release")
+    _wait(lambda: session.holder is None, PAGE, "the release")
     snap = _ticks_later(fresh, 2)
-    assert moved > 0.02, f"the gripper moved {moved:.4f} m along x"
     assert np.all(snap.u_m == 0) and np.all(snap.qdot_a_cmd == 0)
 
 
@@ -177,22 +203,34 @@ def test_a_stalled_tab_trips_the_watchdog(fresh: TeleopApp, main_tab: tuple[obje
     session = fresh.session
     page, cid = main_tab
     _hold_by_numbers(page, fresh, cid, (0.04, 0.0, 0.0))
-    _wait(lambda: session.snapshot().live and session.snapshot().u_m[0] > 0, 5.0, "live input")
+    _wait(lambda: (snap := session.snapshot()).live and snap.u_m[0] > 0, PAGE, "live input")
     trips = session.watchdog.trips
     cdp = page.context.new_cdp_session(page)
+    paused_at: list[float] = []
+    cdp.on("Debugger.paused", lambda _event: paused_at.append(time.monotonic()))
     cdp.send("Debugger.enable")
-    cdp.send("Debugger.pause")  # the page's JavaScript stops: no heartbeat answers
-    paused = time.monotonic()
-    _wait(lambda: not session.snapshot().live, TIMEOUT + 1.0, "the watchdog")
-    detected = time.monotonic() - paused
-    snap = session.snapshot()
-    assert np.all(snap.u_m == 0) and np.all(snap.qdot_a_cmd == 0)
-    assert session.holder == client_holder(cid) and session.watchdog.trips == trips + 1
-    assert detected <= TIMEOUT + 0.6
-    cdp.send("Debugger.resume")
-    _wait(lambda: session.snapshot().live, 5.0, "the input to come back after the stall")
+    try:
+        # the page's JavaScript stops at its next statement (the next frame, seconds away on a loaded
+        # machine): no heartbeat answers from then on, so the stall is timed from the paused event
+        cdp.send("Debugger.pause")
+        end = time.monotonic() + PAGE
+        while not paused_at and time.monotonic() < end:
+            page.wait_for_timeout(10)  # lets Playwright deliver the event; runs nothing in the page
+        assert paused_at, "the page's JavaScript never paused"
+        _wait(lambda: not session.snapshot().live, TIMEOUT + 1.0, "the watchdog")
+        detected = time.monotonic() - paused_at[0]
+        snap = session.snapshot()
+        assert np.all(snap.u_m == 0) and np.all(snap.qdot_a_cmd == 0)
+        assert session.holder == client_holder(cid) and session.watchdog.trips == trips + 1
+        assert detected <= TIMEOUT + 0.6, f"the watchdog stopped the arm {detected:.2f} s after the stall"
+    finally:
+        if paused_at:
+            cdp.send("Debugger.resume")
+        cdp.send("Debugger.disable")
+        cdp.detach()
+    _wait(lambda: session.snapshot().live, PAGE, "the input to come back after the stall")
     _row_inputs(page, "hold by numbers").first.click()  # let go
-    _wait(lambda: session.holder is None, 5.0, "the release")
+    _wait(lambda: session.holder is None, PAGE, "the release")
 
 
 def test_invalid_slider_value_is_refused_in_the_page(fresh: TeleopApp, main_tab: tuple[object, int]) -> None:
@@ -200,22 +238,22 @@ def test_invalid_slider_value_is_refused_in_the_page(fresh: TeleopApp, main_tab:
     page, _ = main_tab
     page.get_by_text("Tuning").first.click()  # open the folder
     box = _row_inputs(page, "k_M (eqs 15-17)").nth(1)
-    box.wait_for(timeout=5000)
+    box.wait_for(timeout=PAGE * 1000)
     old = session.tuning.params.control.k_M
     box.fill("0")
     box.press("Enter")
-    page.get_by_text("refused").first.wait_for(timeout=5000)
-    _wait(lambda: box.input_value() == f"{old:g}", 5.0, "the slider to revert")
+    page.get_by_text("refused").first.wait_for(timeout=PAGE * 1000)
+    _wait(lambda: box.input_value() == f"{old:g}", PAGE, "the slider to revert")
     assert session.tuning.params.control.k_M == old
     box.fill("1.5")
     box.press("Enter")
-    _wait(lambda: session.tuning.params.control.k_M == 1.5, 5.0, "a valid value to be accepted")
+    _wait(lambda: session.tuning.params.control.k_M == 1.5, PAGE, "a valid value to be accepted")
     # the hook the slider calls, directly: refused, slider put back
     assert not fresh.apply_slider("control.d_th", 0.01)
     assert fresh.controls._sliders["control.d_th"].value == session.tuning.params.control.d_th
     page.get_by_text("save parameters").click()
     saved = fresh.params_dir / "tuned.toml"
-    _wait(saved.exists, 5.0, "the parameter file")
+    _wait(saved.exists, PAGE, "the parameter file")
     assert SystemParams.load(saved).control.k_M == 1.5
     assert fresh.apply_slider("control.k_M", old)
 
@@ -227,26 +265,26 @@ def test_a_second_tab_is_read_only_and_closing_the_holding_tab_stops_the_arms(
     second, cid2 = _open(browser, fresh, SMALL_VIEWPORT)  # software WebGL: a small canvas renders faster
     _hold_by_numbers(first, fresh, cid1, (0.0, 0.0, 0.0))
     _row_inputs(second, "hold by numbers").first.click()
-    second.get_by_text("read-only").first.wait_for(timeout=5000)
-    _wait(lambda: not _row_inputs(second, "hold by numbers").first.is_checked(), 5.0, "the refused checkbox")
+    second.get_by_text("read-only").first.wait_for(timeout=PAGE * 1000)
+    _wait(lambda: not _row_inputs(second, "hold by numbers").first.is_checked(), PAGE, "the refused checkbox")
     assert session.holder == client_holder(cid1)
     # the ghost switch is no way around the single holder: ticking it in the second tab is refused
     _row_inputs(second, "ghost (simulated operator drives)").first.click()
-    second.get_by_text("ghost refused").first.wait_for(timeout=5000)
-    _wait(lambda: not _row_inputs(second, "ghost (simulated operator drives)").first.is_checked(), 5.0,
+    second.get_by_text("ghost refused").first.wait_for(timeout=PAGE * 1000)
+    _wait(lambda: not _row_inputs(second, "ghost (simulated operator drives)").first.is_checked(), PAGE,
           "the refused ghost checkbox")
     assert session.holder == client_holder(cid1) and not session.ghost
     _row_inputs(first, "hold by numbers").first.click()  # the first tab lets go
-    _wait(lambda: session.holder is None, 3.0, "the first tab's release")
+    _wait(lambda: session.holder is None, PAGE, "the first tab's release")
     # now the second tab takes the free handle, drives arm A up, and is closed while driving
     z0 = session.snapshot().T_world_tcp[2, 3]
     _hold_by_numbers(second, fresh, cid2, (0.0, 0.0, 0.04))
-    _wait(lambda: session.snapshot().T_world_tcp[2, 3] - z0 > 0.02, 5.0, "the gripper to rise")
+    _wait(lambda: session.snapshot().T_world_tcp[2, 3] - z0 > 0.02, PAGE, "the gripper to rise")
     # the same condition, read from one snapshot and given a moment: a loaded browser's heartbeat can
     # arrive a little late, and the two separate snapshots of the former check could straddle that gap
-    _wait(lambda: (snap := session.snapshot()).live and snap.u_m[2] > 0, 2.0, "the second tab's live drive")
+    _wait(lambda: (snap := session.snapshot()).live and snap.u_m[2] > 0, PAGE, "the second tab's live drive")
     second.close()
-    _wait(lambda: session.holder is None, 3.0, "the disconnect")
+    _wait(lambda: session.holder is None, PAGE, "the disconnect")
     snap = _ticks_later(fresh, 2)
     assert not snap.live and np.all(snap.u_m == 0) and np.all(snap.qdot_a_cmd == 0)
-    _wait(lambda: np.abs(session.snapshot().qdot_a).max() < 0.02, 1.0, "arm A to stand still")
+    _wait(lambda: np.abs(session.snapshot().qdot_a).max() < 0.02, 5.0, "arm A to stand still")
