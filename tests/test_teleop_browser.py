@@ -4,8 +4,9 @@ Skipped when Playwright or chromium is missing (``HSC_CHROMIUM`` names another c
 One server and one browser serve the whole module; each test opens its own tab(s).
 
 The page draws with WebGL, which a headless chromium without a GPU only offers through SwiftShader
-(software), and recent chromium only with ``--enable-unsafe-swiftshader`` (Playwright passes it too,
-named here so the tests do not depend on that). Software WebGL on a
+(software); chromium means to require ``--enable-unsafe-swiftshader`` for it (Playwright passes it
+too; named here so the tests do not depend on that), and :func:`_open` fails at once, with a clear
+message, if the page has no WebGL. Software WebGL on a
 loaded 2-core machine renders the page at 1-3 frames/s, and the viser client handles server
 messages once per frame: every wait on the page is therefore a wait for a state with a deadline
 of tens of seconds, never a fixed sleep.
@@ -46,7 +47,7 @@ TIMEOUT = 2.0
 PAGE = 60.0
 LAUNCH_ARGS = [
     "--headless=new", "--no-sandbox", "--disable-dev-shm-usage",
-    # WebGL in software: without it recent chromium gives a GPU-less page no WebGL context at all
+    # WebGL in software (SwiftShader through ANGLE), the only WebGL of a GPU-less machine
     "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
 ]
 
@@ -217,12 +218,14 @@ def test_a_stalled_tab_trips_the_watchdog(fresh: TeleopApp, main_tab: tuple[obje
         while not paused_at and time.monotonic() < end:
             page.wait_for_timeout(10)  # lets Playwright deliver the event; runs nothing in the page
         assert paused_at, "the page's JavaScript never paused"
-        _wait(lambda: not session.snapshot().live, TIMEOUT + 1.0, "the watchdog")
-        detected = time.monotonic() - paused_at[0]
+        _wait(lambda: not session.snapshot().live, TIMEOUT + 5.0, "the watchdog")
+        # the stop comes TIMEOUT after the page's last answer (a frame or more before the paused
+        # event reaches us, on a loaded machine), so it is timed from that answer
+        silence = session.watchdog.silence(time.monotonic())
         snap = session.snapshot()
         assert np.all(snap.u_m == 0) and np.all(snap.qdot_a_cmd == 0)
         assert session.holder == client_holder(cid) and session.watchdog.trips == trips + 1
-        assert detected <= TIMEOUT + 0.6, f"the watchdog stopped the arm {detected:.2f} s after the stall"
+        assert TIMEOUT <= silence <= TIMEOUT + 0.6, f"the arm stopped {silence:.2f} s after the last sign of life"
     finally:
         if paused_at:
             cdp.send("Debugger.resume")
