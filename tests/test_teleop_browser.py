@@ -220,12 +220,15 @@ def test_a_stalled_tab_trips_the_watchdog(fresh: TeleopApp, main_tab: tuple[obje
         assert paused_at, "the page's JavaScript never paused"
         _wait(lambda: not session.snapshot().live, TIMEOUT + 5.0, "the watchdog")
         # the stop comes TIMEOUT after the page's last answer (a frame or more before the paused
-        # event reaches us, on a loaded machine), so it is timed from that answer
-        silence = session.watchdog.silence(time.monotonic())
+        # event reaches us, on a loaded machine), so it is timed from that answer to the stopped
+        # tick (its wall clock: this thread may run late); 1 s covers a loaded machine's late ticks,
+        # a watchdog waiting twice its timeout still fails
         snap = session.snapshot()
+        now = time.monotonic()
+        silence = session.watchdog.silence(now) - (now - snap.wall)
         assert np.all(snap.u_m == 0) and np.all(snap.qdot_a_cmd == 0)
         assert session.holder == client_holder(cid) and session.watchdog.trips == trips + 1
-        assert TIMEOUT <= silence <= TIMEOUT + 0.6, f"the arm stopped {silence:.2f} s after the last sign of life"
+        assert TIMEOUT <= silence <= TIMEOUT + 1.0, f"the arm stopped {silence:.2f} s after the last sign of life"
     finally:
         if paused_at:
             cdp.send("Debugger.resume")
