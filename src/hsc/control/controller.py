@@ -124,6 +124,8 @@ class SharedController:
                  control_period: float = DEFAULT_CONTROL_PERIOD, b_tasks: Sequence[ArmBTask] | None = None) -> None:
         self.system, self.condition = system, condition
         self.b_tasks = tuple(b_tasks) if b_tasks is not None else BUILTIN_B_TASKS
+        # decided once, not per tick: the built-in list takes eq 7's compiled path (tasks=None)
+        self._stacked_b_tasks = None if self.b_tasks == BUILTIN_B_TASKS else self.b_tasks
         self.params = system.params.control
         self.intrinsics = intrinsics or CameraIntrinsics()
         R = None if R_world_master is None else np.asarray(R_world_master, dtype=float)
@@ -184,7 +186,7 @@ class SharedController:
         else:
             raise InvalidConfiguration("observation needs target_b (a world point) or feature_b (a measurement)")
         b = autonomous_arm_command(feature, kin_b, cost.grad_b, system.arm_b.qdot_max, self.params, self.k_B2,
-                                   self.b_tasks)
+                                   self._stacked_b_tasks)
 
         if self.condition.shared_control:
             dx, dy, dz = (kin_a.T_world_tool[:3, 3] - p_object).tolist()
