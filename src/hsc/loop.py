@@ -52,6 +52,7 @@ _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
 _NO_LOCKS = np.zeros(6, dtype=bool)
 _NO_LOCKS.setflags(write=False)
+_IDENTITY3 = np.eye(3)  # the warm-up's object orientation
 
 
 class RobotLost(DeviceLost):
@@ -178,7 +179,8 @@ class ClosedLoop:
         for offset in (0.5, 0.05, 0.0005):
             obj = T_tool[:3, 3] + offset * T_tool[:3, 2]
             for u_m in (np.zeros(6), twist):
-                self.controller.step(Observation(q_a, q_b, obj, target, object_held=offset < 0.001), u_m)
+                self.controller.step(Observation(q_a, q_b, obj, target, object_held=offset < 0.001,
+                                                 object_a_rotation=_IDENTITY3), u_m)
             self.controller.reset()
 
     def reset(self) -> None:
@@ -230,7 +232,8 @@ class ClosedLoop:
         live = not (lost or sample.clutch)
         u_m = sample.twist if live else _ZERO6
         observation = Observation(joints_a.position, joints_b.position, objects.object_a, objects.target_b,
-                                  objects.feature_b, objects.object_held)  # type: ignore[arg-type]
+                                  objects.feature_b, objects.object_held,  # type: ignore[arg-type]
+                                  objects.object_a_rotation)
         command = self.controller.step(observation, u_m)
         wrench = command.master_force if live else _ZERO6
         if self.tank is not None:

@@ -21,6 +21,9 @@ from hsc.validation import require_positive as require_positive  # still importa
 
 T = TypeVar("T")
 
+# the names of ControlParams.autonomy; hsc.control.autonomy defines each level under these names
+AUTONOMY_LEVEL_NAMES = ("none", "pointing", "pointing+roll", "pointing+approach", "pointing+roll+approach")
+
 
 @dataclass(frozen=True)
 class Range:
@@ -234,6 +237,13 @@ class ControlParams:
     stiffness_bound: bool = True
     handle_damping: float = 2.0  # [N s/m] b of the translations (the simulated master's own damping)
     handle_rotational_damping: float = 0.02  # [N m s/rad] b of the rotations
+    # Autonomy level near the object (hsc.control.autonomy; docs/control.md, "Autonomy levels"): which DoF of
+    # the gripper the autonomous law takes besides none/pointing: "none" (eq 8 near the object), "pointing"
+    # (the paper's eq 11), "pointing+roll", "pointing+approach", "pointing+roll+approach"
+    autonomy: str = "pointing"
+    roll_symmetry: int = 4  # [-] m: the object looks the same after a turn of 2 pi / m about the approach (cube: 4)
+    approach_distance: float = 0.0  # [m] d_a, the bearing distance the autonomous approach drives d to
+    approach_speed: float = 0.10  # [m/s] v_a, the autonomous approach's largest speed
 
     _GAIN: ClassVar[Range] = Range(0.01, 10.0)
     RANGES: ClassVar[Mapping[str, Range]] = {
@@ -246,6 +256,8 @@ class ControlParams:
         "acceleration_limit_a": Range(0.01, 1000.0, "rad/s^2"), "acceleration_limit_b": Range(0.01, 1000.0, "rad/s^2"),
         "jerk_limit_a": Range(0.1, 1e5, "rad/s^3"), "jerk_limit_b": Range(0.1, 1e5, "rad/s^3"),
         "handle_damping": Range(1e-3, 100.0, "N s/m"), "handle_rotational_damping": Range(1e-5, 1.0, "N m s/rad"),
+        "roll_symmetry": Range(1, 12, integer=True), "approach_distance": Range(0.0, 1.0, "m"),
+        "approach_speed": Range(1e-3, 1.0, "m/s"),
     }
 
     def __post_init__(self) -> None:
@@ -258,8 +270,12 @@ class ControlParams:
                     "a non-empty list of numbers (one per joint)"
                 raise InvalidParameter(f"{owner}.{name} must be {what}, got {values!r}")
         check_ranges(self)
+        if not isinstance(self.autonomy, str) or self.autonomy not in AUTONOMY_LEVEL_NAMES:
+            raise InvalidParameter(f"{owner}.autonomy must be one of {', '.join(AUTONOMY_LEVEL_NAMES)}, "
+                                   f"got {show(self.autonomy)}")
         # bounds that depend on another field
         require_range(owner, "hysteresis", self.hysteresis, 0.0, self.d_th)
+        require_range(owner, "approach_distance", self.approach_distance, 0.0, self.d_th - self.hysteresis / 2)
         require_range(owner, "hold_distance", self.hold_distance, 1.0e-3, self.d_th - self.hysteresis / 2)
 
 

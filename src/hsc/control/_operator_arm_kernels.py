@@ -66,10 +66,47 @@ def shared_null_space(p, d, orbit_distance):
 
 
 @_jit
+def roll_error(p, R_world_gripper, R_world_object, symmetry):
+    """e_r = sin(m theta) / m [rad] (hsc.control.autonomy): theta the angle about p (3,, gripper frame)
+    from the gripper's x axis to the object's axis most across p, both projected across p; 0 when the
+    gripper's x axis lies along p."""
+    x0, x1, x2 = 1.0 - p[0] * p[0], -p[0] * p[1], -p[0] * p[2]  # e_x across p
+    if x0 * x0 + x1 * x1 + x2 * x2 < 1e-12:
+        return 0.0
+    best, c0, c1, c2 = np.inf, 0.0, 0.0, 0.0
+    for k in range(3):  # the object's axis k in G: column k of R_world_gripper^T R_world_object
+        a0 = R_world_gripper[0, 0] * R_world_object[0, k] + R_world_gripper[1, 0] * R_world_object[1, k] \
+            + R_world_gripper[2, 0] * R_world_object[2, k]
+        a1 = R_world_gripper[0, 1] * R_world_object[0, k] + R_world_gripper[1, 1] * R_world_object[1, k] \
+            + R_world_gripper[2, 1] * R_world_object[2, k]
+        a2 = R_world_gripper[0, 2] * R_world_object[0, k] + R_world_gripper[1, 2] * R_world_object[1, k] \
+            + R_world_gripper[2, 2] * R_world_object[2, k]
+        along = a0 * p[0] + a1 * p[1] + a2 * p[2]
+        if abs(along) < best:
+            best = abs(along)
+            c0, c1, c2 = a0 - along * p[0], a1 - along * p[1], a2 - along * p[2]
+    # theta = atan2(p . (x x c), x . c)
+    sine = p[0] * (x1 * c2 - x2 * c1) + p[1] * (x2 * c0 - x0 * c2) + p[2] * (x0 * c1 - x1 * c0)
+    cosine = x0 * c0 + x1 * c1 + x2 * c2
+    return np.sin(symmetry * np.arctan2(sine, cosine)) / symmetry
+
+
+@_jit
+def approach_rate(d, k, goal, speed):
+    """c = clip(k (d - goal), -speed, speed) [m/s], the autonomous approach along n1 (d_dot = -c)."""
+    c = k * (d - goal)
+    return min(speed, max(-speed, c))
+
+
+@_jit
 def operator_arm(mode, J, T_world_gripper, u_m, p_world_object, grad, qdot_max, R_world_master, k_A, k_A1, k_A2,
-                 orbit_distance, threshold, lambda_max, p_desired, min_distance):
+                 orbit_distance, threshold, lambda_max, p_desired, min_distance, components, R_world_object,
+                 roll_symmetry, approach_distance, approach_speed):
     """Arm A's law: eq 8 (MODE_TELEOP), eq 13 (MODE_FAR) or eq 11 (MODE_NEAR), in world axes at
-    the TCP.
+    the TCP. Near the object ``components`` (4,) is the autonomy level's Lambda_l (per column of N
+    the master component driving it, -1: the autonomous law drives it; hsc.control.autonomy), with
+    ``R_world_object`` (3, 3) for the roll and ``approach_distance`` [m], ``approach_speed`` [m/s]
+    for the approach.
 
     Returns qdot (scaled), u, the damped inverse A of J, N in world axes (zeros unless eq 11
     ran), p, d and the flags damped, too close, scaled.
@@ -99,11 +136,23 @@ def operator_arm(mode, J, T_world_gripper, u_m, p_world_object, grad, qdot_max, 
     else:  # eq 11 in G, then in world axes
         N = shared_null_space(p, d, orbit_distance)
         align = alignment_twist(p, d, p_desired)
-        c0, c1, c2, c3 = LAMBDA_COMPONENTS
-        s0, s1, s2, s3 = u_m[c0], u_m[c1], u_m[c2], u_m[c3]  # Lambda u_m
+        c0, c1, c2, c3 = components[0], components[1], components[2], components[3]
+        # Lambda_l u_m; an autonomous column takes its law's rate instead: c n1 (approach), k_A1 e_r n2 (roll)
+        s0 = u_m[c0] if c0 >= 0 else 0.0
+        s1 = u_m[c1] if c1 >= 0 else 0.0
+        s2 = u_m[c2] if c2 >= 0 else 0.0
+        s3 = u_m[c3] if c3 >= 0 else 0.0
         u_g = np.empty(6)
         for a in range(6):
             u_g[a] = k_A1 * align[a] + k_A2 * (N[a, 0] * s0 + N[a, 1] * s1 + N[a, 2] * s2 + N[a, 3] * s3)
+        if c0 < 0:
+            rate = approach_rate(d, k_A1, approach_distance, approach_speed)
+            for a in range(6):
+                u_g[a] += rate * N[a, 0]
+        if c1 < 0:
+            rate = k_A1 * roll_error(p, T_world_gripper, R_world_object, roll_symmetry)
+            for a in range(6):
+                u_g[a] += rate * N[a, 1]
         R = T_world_gripper
         for half in range(0, 6, 3):
             for a in range(3):

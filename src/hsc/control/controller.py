@@ -24,6 +24,7 @@ from hsc.arm import ArmKinematics
 from hsc.conditions import Condition
 from hsc.control import _kinematic_kernels
 from hsc.control.autonomous import BUILTIN_B_TASKS, ArmBTask, autonomous_arm_command
+from hsc.control.autonomy import autonomy_level
 from hsc.control.guard import all_finite, bounded_vector, check_feature, guard_outputs
 from hsc.control.guidance import guidance_force, saturated
 from hsc.control.interface_map import InterfaceMap, interface_map
@@ -55,11 +56,25 @@ DEFAULT_CONTROL_PERIOD = 0.01  # [s] the paper's 100 Hz control loop (sec. IV-A)
 _vector = bounded_vector  # inputs: finite and |entry| <= INPUT_BOUND (hsc.control.guard)
 
 
+def _rotation(value: object, what: str) -> np.ndarray:
+    """A (3, 3) rotation matrix (finite, orthonormal to 1e-6, right-handed), else InvalidConfiguration."""
+    try:
+        R = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        R = None
+    if R is None or R.shape != (3, 3) or not np.all(np.isfinite(R)) \
+            or not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise InvalidConfiguration(f"{what} must be a (3, 3) rotation matrix (world from object axes)")
+    return R
+
+
 @dataclass(frozen=True)
 class Observation:
     """What the controller sees at a tick (world frame, metres, radians).
 
-    ``object_a``: position of the object A is to grasp (the cube). Arm B's target is either a
+    ``object_a``: position of the object A is to grasp (the cube); ``object_a_rotation`` its orientation
+    (3, 3), world from object axes, which only the autonomy levels with roll need (hsc.control.autonomy).
+    Arm B's target is either a
     world point ``target_b`` (ideal vision, projected through B's camera) or a measured
     ``feature_b`` (a real camera); the measurement wins when both are given.
     """
@@ -72,11 +87,16 @@ class Observation:
     # the gripper reports that it holds the object (a grasp sensor; in simulation both fingers touch
     # it): shared control's aim is reached, the near phase translates only (A_TARGET_TOO_CLOSE)
     object_held: bool = False
+    object_a_rotation: np.ndarray | None = None  # (3, 3) R_world_object [-]
 
 
 @dataclass(frozen=True)
 class Command:
-    """Result of one tick. Velocities in rad/s, master wrench [N, N m] in the master frame."""
+    """Result of one tick. Velocities in rad/s, master wrench [N, N m] in the master frame.
+
+    ``mode`` is the shared-control phase (NEAR below d_th); the law that ran is ``interface.mode``,
+    which differs only at autonomy level none near the object (eq 8: TELEOP).
+    """
 
     qdot_a: np.ndarray
     qdot_b: np.ndarray
@@ -115,6 +135,9 @@ class SharedController:
         b_tasks: arm B's primary tasks, stacked (hsc.control.autonomous; default: eq 7's visual
             servoing alone, ``BUILTIN_B_TASKS``).
 
+    Arm A's autonomy level near the object is ``system.params.control.autonomy``
+    (hsc.control.autonomy; the paper's: "pointing").
+
     The controller has state: the near/far phase and, per arm, the previous tick's command and
     acceleration (the rate limits). :meth:`reset` clears it (the arms are then taken to be at rest).
     """
@@ -127,6 +150,7 @@ class SharedController:
         # decided once, not per tick: the built-in list takes eq 7's compiled path (tasks=None)
         self._stacked_b_tasks = None if self.b_tasks == BUILTIN_B_TASKS else self.b_tasks
         self.params = system.params.control
+        self.autonomy = autonomy_level(self.params.autonomy)
         self.intrinsics = intrinsics or CameraIntrinsics()
         R = None if R_world_master is None else np.asarray(R_world_master, dtype=float)
         if R is not None and (R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9)
@@ -193,26 +217,31 @@ class SharedController:
             mode = self.switch.update(math.sqrt(dx * dx + dy * dy + dz * dz))
         else:
             mode = Mode.TELEOP
+        # the law of arm A: the phase's, except eq 8 near the object at autonomy level none
+        law = Mode.TELEOP if mode is Mode.NEAR and not self.autonomy.pointing else mode
         held = bool(observation.object_held)
+        R_object = None
+        if law is Mode.NEAR and self.autonomy.roll and observation.object_a_rotation is not None:
+            R_object = _rotation(observation.object_a_rotation, "observation.object_a_rotation")
         grad_law = cost.grad_a  # the gradient the law of arm A descends (far phase: step-limited below)
-        a = operator_arm_command(mode, kin_a, u_m, p_object, grad_law, system.arm_a.qdot_max, self.params,
-                                 self.R_world_master, held)
-        if mode is Mode.FAR and self.params.k_A2 > 0.0 and not (a.status.value & _A_TARGET_TOO_CLOSE):
+        a = operator_arm_command(law, kin_a, u_m, p_object, grad_law, system.arm_a.qdot_max, self.params,
+                                 self.R_world_master, held, self.autonomy, R_object)
+        if law is Mode.FAR and self.params.k_A2 > 0.0 and not (a.status.value & _A_TARGET_TOO_CLOSE):
             factor = self._descent_step_factor(a, observation.q_a, kin_b, cost.grad_a)
             if factor < 1.0:
                 grad_law = factor * cost.grad_a
-                a = operator_arm_command(mode, kin_a, u_m, p_object, grad_law, system.arm_a.qdot_max, self.params,
-                                         self.R_world_master, held)
+                a = operator_arm_command(law, kin_a, u_m, p_object, grad_law, system.arm_a.qdot_max, self.params,
+                                         self.R_world_master, held, self.autonomy, R_object)
                 status |= _A_DESCENT_STEP_LIMITED
         S = None
         if self.condition.haptics:
-            raw = guidance_force(mode, a, cost.grad_a, self.params.k_M, self.R_world_master)
+            raw = guidance_force(law, a, cost.grad_a, self.params.k_M, self.R_world_master)
             if self.params.stiffness_bound:
-                S = self._channel_scaling(mode, a, observation.q_a, kin_b, cost.grad_a)
+                S = self._channel_scaling(law, a, observation.q_a, kin_b, cost.grad_a)
                 if S is not None:
                     # the slave gets S u_m and the cue is S^T f: the same map G S for both (eqs 21-23)
-                    a = operator_arm_command(mode, kin_a, S @ u_m, p_object, grad_law, system.arm_a.qdot_max,
-                                             self.params, self.R_world_master, held)
+                    a = operator_arm_command(law, kin_a, S @ u_m, p_object, grad_law, system.arm_a.qdot_max,
+                                             self.params, self.R_world_master, held, self.autonomy, R_object)
                     raw = S.T @ raw
                     status |= _CUE_STIFFNESS_LIMITED
             force, clamped = saturated(raw, self._caps)
@@ -230,9 +259,10 @@ class SharedController:
             qdot_a, qdot_b, flags = self._limit_both(qdot_a, qdot_b, observation)
             status |= flags
         status = ControlStatus(status | a.status.value | b.status.value)
-        applied = interface_map(mode, self.params, self.R_world_master, null_space_world=a.N_world,
-                                translation_only=bool(a.status.value & _A_TARGET_TOO_CLOSE))
-        return Command(qdot_a, qdot_b, force, mode, status, LOCKED_AXES[mode].copy(),
+        applied = interface_map(law, self.params, self.R_world_master, null_space_world=a.N_world,
+                                translation_only=bool(a.status.value & _A_TARGET_TOO_CLOSE), selection=a.selection,
+                                autonomous_columns=self.autonomy.autonomous_columns)
+        return Command(qdot_a, qdot_b, force, mode, status, self._locked_axes(law),
                        cost, feature, a.distance, raw, kin_a.T_world_tool, kin_b.T_world_tool, a.qdot, b.qdot, S,
                        applied)
 
@@ -241,14 +271,20 @@ class SharedController:
         """The safe command of hsc.control.guard for a tick whose H or gradients are not finite: zero
         demand through the rate limits, zero cue, the phase kept, OUTPUT_GUARDED set."""
         mode = (self.switch.mode or Mode.FAR) if self.condition.shared_control else Mode.TELEOP
+        law = Mode.TELEOP if mode is Mode.NEAR and not self.autonomy.pointing else mode
         qdot_a, qdot_b, force = np.zeros(self.system.arm_a.dof), np.zeros(self.system.arm_b.dof), np.zeros(6)
         status |= _OUTPUT_GUARDED
         if self.limiters:
             qdot_a, qdot_b, flags = self._limit_both(qdot_a, qdot_b, observation)
             status |= flags
-        return Command(qdot_a, qdot_b, force, mode, ControlStatus(status), LOCKED_AXES[mode].copy(), cost, None,
+        return Command(qdot_a, qdot_b, force, mode, ControlStatus(status), self._locked_axes(law), cost, None,
                        float("nan"), force, kin_a.T_world_tool, kin_b.T_world_tool, np.zeros_like(qdot_a),
-                       np.zeros_like(qdot_b), None, interface_map(mode, self.params, self.R_world_master))
+                       np.zeros_like(qdot_b), None,
+                       interface_map(law, self.params, self.R_world_master, selection=self.autonomy.selection))
+
+    def _locked_axes(self, law: Mode) -> np.ndarray:
+        """(6,) bool: the master axes the law leaves unused (footnote 1; near the object the autonomy level's)."""
+        return (self.autonomy.locked_axes if law is Mode.NEAR else LOCKED_AXES[law]).copy()
 
     def _limit_both(self, qdot_a: np.ndarray, qdot_b: np.ndarray,
                     observation: Observation) -> tuple[np.ndarray, np.ndarray, int]:

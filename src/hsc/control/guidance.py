@@ -1,7 +1,8 @@
 """Haptic guidance: the master force cues of eqs 15-17, saturated at the device's limits.
 
     TELEOP (eq 15):  f_m = -k_M J_A^-T grad_qA H
-    NEAR   (eq 16):  f_m = -k_M Lambda^T N^T J_A^-T grad_qA H
+    NEAR   (eq 16):  f_m = -k_M Lambda^T N^T J_A^-T grad_qA H   (Lambda: the autonomy level's Lambda_l,
+                     so the cue is projected on the null-space columns the operator keeps; hsc.control.autonomy)
     FAR    (eq 17):  f_m = -k_M S J_A^-T grad_qA H
 
 J_A^-T is the transpose of the same damped inverse A that maps u_A to qdot_A, and the cue is
@@ -25,7 +26,8 @@ def guidance_force(mode: Mode, command: OperatorCommand, grad_qa_H: np.ndarray, 
     """Unsaturated cue f_m (6,) [N, N m] in the master frame (view: identity if None)."""
     wrench_world = command.inverse.T @ grad_qa_H  # J_A^-T grad H: wrench at the TCP, world axes
     if mode is Mode.NEAR and command.N_world is not None:
-        return -k_M * (SELECTION.T @ (command.N_world.T @ wrench_world))  # eq 16
+        selection = SELECTION if command.selection is None else command.selection
+        return -k_M * (selection.T @ (command.N_world.T @ wrench_world))  # eq 16
     wrench_master = wrench_world if R_world_master is None else twist_rotation(R_world_master).T @ wrench_world
     if mode is Mode.TELEOP:
         return -k_M * wrench_master  # eq 15

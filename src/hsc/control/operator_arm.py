@@ -16,8 +16,9 @@ import numpy as np
 
 from hsc.arm import ArmKinematics
 from hsc.control import _operator_arm_kernels
+from hsc.control.autonomy import DEFAULT_AUTONOMY, AutonomyLevel, autonomy_level
 from hsc.control.status import ControlStatus, Mode
-from hsc.errors import InvalidParameter
+from hsc.errors import InvalidConfiguration, InvalidParameter
 from hsc.geometry import skew
 from hsc.params import ControlParams
 
@@ -126,11 +127,15 @@ class OperatorCommand:
     bearing: np.ndarray  # p (3,) in G
     distance: float  # d [m]
     status: ControlStatus
+    # Lambda_l (4, 6) of the autonomy level applied with N_world (hsc.control.autonomy); None with N_world
+    selection: np.ndarray | None = None
 
 
 _MODE_CODE = {Mode.TELEOP: _operator_arm_kernels.MODE_TELEOP, Mode.FAR: _operator_arm_kernels.MODE_FAR,
               Mode.NEAR: _operator_arm_kernels.MODE_NEAR}
 _IDENTITY = np.eye(3)
+_PAPER_LEVEL = autonomy_level(DEFAULT_AUTONOMY)
+_PAPER_COMPONENTS = _PAPER_LEVEL.components
 _A_NEAR_SINGULAR = ControlStatus.A_NEAR_SINGULAR.value
 _A_TARGET_TOO_CLOSE = ControlStatus.A_TARGET_TOO_CLOSE.value
 _A_VELOCITY_SCALED = ControlStatus.A_VELOCITY_SCALED.value
@@ -138,7 +143,9 @@ _A_VELOCITY_SCALED = ControlStatus.A_VELOCITY_SCALED.value
 
 def operator_arm_command(mode: Mode, kin_a: ArmKinematics, u_m: np.ndarray, p_world_object: np.ndarray,
                          grad_qa_H: np.ndarray, qdot_max: np.ndarray, params: ControlParams,
-                         R_world_master: np.ndarray | None = None, object_held: bool = False) -> OperatorCommand:
+                         R_world_master: np.ndarray | None = None, object_held: bool = False,
+                         level: AutonomyLevel | None = None,
+                         R_world_object: np.ndarray | None = None) -> OperatorCommand:
     """Eq 8 (TELEOP), eq 11 (NEAR) or eq 13 (FAR) for one control tick (view: identity if None).
 
     With T = blockdiag(R_world_master, R_world_master), A the damped inverse of J_A, p and d
@@ -146,20 +153,38 @@ def operator_arm_command(mode: Mode, kin_a: ArmKinematics, u_m: np.ndarray, p_wo
 
         TELEOP  u = k_A T u_m                                              (eq 8)
         FAR     u = k_A1 S T u_m - k_A2 Z A^T grad_qA H                     (eq 13, S and Z of eq 14)
-        NEAR    u = T_g (k_A1 L_p^+ (p_d - p) + k_A2 N Lambda u_m)         (eq 11, N of eq 12)
+        NEAR    u = T_g (k_A1 L_p^+ (p_d - p) + k_A2 N Lambda_l u_m + autonomous columns)
+                                                                  (eq 11, N of eq 12, the ``level``'s Lambda_l)
                 (d < params.hold_distance, or ``object_held``: u = k_A2 S T u_m, A_TARGET_TOO_CLOSE)
 
-    and qdot = A u, scaled to the joint limits. The arithmetic runs in one compiled call
+    and qdot = A u, scaled to the joint limits. ``level`` (default: the paper's pointing level) is a
+    level with pointing (the caller runs ``none`` as TELEOP); its roll needs ``R_world_object`` (3, 3),
+    the object's orientation in the world. The arithmetic runs in one compiled call
     (_operator_arm_kernels.operator_arm, built from the kernels behind bearing, alignment_twist and
     shared_null_space).
     """
+    if level is None or level is _PAPER_LEVEL:
+        level, components = _PAPER_LEVEL, _PAPER_COMPONENTS
+    else:
+        if not level.pointing and mode is Mode.NEAR:
+            raise InvalidConfiguration("autonomy level 'none' runs eq 8 near the object: call with Mode.TELEOP")
+        components = level.components
+    if R_world_object is None:
+        if level.roll and mode is Mode.NEAR:
+            raise InvalidConfiguration(f"autonomy level {level.name!r} needs the object's orientation "
+                                       "(Observation.object_a_rotation)")
+        R_object = _IDENTITY
+    else:
+        R_object = _f64(R_world_object)
     R = _IDENTITY if R_world_master is None else _f64(R_world_master)
     qdot, u, A, N_world, p, d, damped, too_close, scaled = _operator_arm_kernels.operator_arm(
         _MODE_CODE[mode], _f64(kin_a.J_tool), _f64(kin_a.T_world_tool), _f64(u_m), _f64(p_world_object),
         _f64(grad_qa_H), _f64(qdot_max), R, params.k_A, params.k_A1, params.k_A2, params.orbit_distance,
-        params.damping_threshold, params.damping_max, P_DESIRED, math.inf if object_held else params.hold_distance)
+        params.damping_threshold, params.damping_max, P_DESIRED, math.inf if object_held else params.hold_distance,
+        components, R_object, float(params.roll_symmetry), params.approach_distance, params.approach_speed)
     # status bits as ints, one flag object at the end (enum.Flag operators are slow)
     status = ((_A_NEAR_SINGULAR if damped else 0) | (_A_TARGET_TOO_CLOSE if too_close else 0)
               | (_A_VELOCITY_SCALED if scaled else 0))
     near = mode is Mode.NEAR and not too_close
-    return OperatorCommand(qdot, u, A, N_world if near else None, p, d, ControlStatus(status))
+    return OperatorCommand(qdot, u, A, N_world if near else None, p, d, ControlStatus(status),
+                           level.selection if near else None)

@@ -4,11 +4,12 @@ the master handle, kept below what a 100 Hz sample-and-hold can render passively
 Every mode couples master and slave through one map G (n_a x 6, joint velocity per master twist):
 
     TELEOP  G = k_A  A T              cue  f = -(k_M / k_A ) G^T grad_qA H       (eqs 8, 15)
-    NEAR    G = k_A2 A N_w Lambda     cue  f = -(k_M / k_A2) G^T grad_qA H       (eqs 11, 16)
+    NEAR    G = k_A2 A N_w Lambda_l   cue  f = -(k_M / k_A2) G^T grad_qA H       (eqs 11, 16)
     FAR     G = k_A1 A S T            cue  f = -(k_M / k_A1) G^T grad_qA H       (eqs 13, 17)
 
 (A the damped inverse of J_A, T = blockdiag(R_world_master, R_world_master), N_w the null-space
-basis of eq 12 in world axes; the too-close fallback is FAR's with k_A2). A handle displacement
+basis of eq 12 in world axes, Lambda_l the autonomy level's selection of hsc.control.autonomy;
+at level none the near phase is TELEOP's; the too-close fallback is FAR's with k_A2). A handle displacement
 dx moves the slave by G dx, so the cue changes by -K dx with the rendered stiffness
 
     K = (k_M / k) G^T (d^2 H / dq_A^2) G                     [N/m, N m/rad; master coordinates]
@@ -51,7 +52,8 @@ def channel_map(mode: Mode, command: OperatorCommand, params: ControlParams,
     """G (n_a, 6) of the tick's mode and the slave gain k of that channel (module docstring)."""
     A = command.inverse
     if mode is Mode.NEAR and command.N_world is not None:
-        return params.k_A2 * (A @ (command.N_world @ SELECTION)), params.k_A2
+        selection = SELECTION if command.selection is None else command.selection  # the autonomy level's
+        return params.k_A2 * (A @ (command.N_world @ selection)), params.k_A2
     T = np.eye(6) if R_world_master is None else twist_rotation(R_world_master)
     if mode is Mode.TELEOP:
         return params.k_A * (A @ T), params.k_A

@@ -131,7 +131,8 @@ class ObjectSample:
 
     ``object_a``: the object arm A is to grasp; ``target_b``: the point arm B keeps in view (None
     when B uses a measured ``feature_b`` instead: an ``hsc.vision.Feature``); ``object_held``: the
-    gripper's grasp sensor.
+    gripper's grasp sensor; ``object_a_rotation``: the object's orientation, where the source knows it
+    (the autonomy levels with roll need it, hsc.control.autonomy).
     """
 
     stamp: float
@@ -139,6 +140,7 @@ class ObjectSample:
     target_b: np.ndarray | None = None  # (3,) [m] in W
     feature_b: object | None = None  # hsc.vision.Feature
     object_held: bool = False
+    object_a_rotation: np.ndarray | None = None  # (3, 3) R_W_object [-]
 
 
 @runtime_checkable

@@ -23,7 +23,8 @@ class LayoutObjects:
         if missing:
             raise LayoutError(f"the layout has no object {missing[0]!r} (objects: {', '.join(layout.objects)})")
         self._sample = ObjectSample(-math.inf, np.array(layout.objects[object_a].position, dtype=float),
-                                    np.array(layout.objects[target_b].position, dtype=float))
+                                    np.array(layout.objects[target_b].position, dtype=float),
+                                    object_a_rotation=np.eye(3))  # layout boxes are axis-aligned
 
     def read(self) -> ObjectSample:
         return self._sample

@@ -212,7 +212,7 @@ class Ros2Camera:
                 feature = found
             elif percept.p_world is not None:
                 feature, target = None, percept.p_world
-        return ObjectSample(inner.stamp, inner.object_a, target, feature, inner.object_held)
+        return ObjectSample(inner.stamp, inner.object_a, target, feature, inner.object_held, inner.object_a_rotation)
 
     def sample_age(self, now: float) -> float:
         return self.objects.sample_age(now)

@@ -139,10 +139,13 @@ class PlantCamera:
                 self._current = self._pending.popleft()[1]
         feature, target_b = self._output(truth)
         self._record_tick(now, truth, T_true, feature, target_b)
-        object_a = state.object_poses[self.object_a][:3, 3]
+        pose_a = state.object_poses[self.object_a]
+        object_a = pose_a[:3, 3]
         if self.cube is not None:
             object_a = self.cube.point(now, object_a)
-        return ObjectSample(now, object_a, target_b, feature, object_held=state.cube_in_gripper)
+        # the orientation is the plant's (the cube's perception estimates its position only)
+        return ObjectSample(now, object_a, target_b, feature, object_held=state.cube_in_gripper,
+                            object_a_rotation=pose_a[:3, :3])
 
     def sample_age(self, now: float) -> float:
         return float(now) - self.hub.stamp

@@ -103,8 +103,9 @@ class PlantObjects:
         s = self.hub.state
         poses = s.object_poses
         target = poses.get(self.target_b)
-        return ObjectSample(self.hub.stamp, poses[self.object_a][:3, 3],
-                            None if target is None else target[:3, 3], object_held=s.cube_in_gripper)
+        pose_a = poses[self.object_a]
+        return ObjectSample(self.hub.stamp, pose_a[:3, 3], None if target is None else target[:3, 3],
+                            object_held=s.cube_in_gripper, object_a_rotation=pose_a[:3, :3])
 
     def sample_age(self, now: float) -> float:
         return float(now) - self.hub.stamp
