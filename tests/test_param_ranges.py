@@ -83,7 +83,7 @@ def test_hsc_trial_refuses_an_overflowing_file_in_one_line(tmp_path, capsys) -> 
 def test_every_number_has_a_range_and_the_defaults_lie_inside() -> None:
     ranged = dict(parameter_ranges())
     for dotted, value in _leaves(SystemParams()):
-        if isinstance(value, bool) or dotted == "device":  # true/false; a name of DEVICE_PROFILES
+        if isinstance(value, bool) or dotted in ("device", "control.autonomy"):  # true/false; a name
             assert dotted not in ranged
             continue
         assert dotted in ranged, f"{dotted} has no range"
@@ -103,6 +103,7 @@ def test_range_boundaries_are_accepted_and_just_outside_refused(dotted) -> None:
     # bounds that depend on another field: d_th above hysteresis + 2 hold_distance, the cap below the device's
     context = {"control.d_th": {"control.hysteresis": 0.0}, "control.hysteresis": {"control.d_th": 1.0},
                "control.hold_distance": {"control.d_th": 1.0, "control.hysteresis": 0.0},
+               "control.approach_distance": {"control.d_th": 1.0, "control.hysteresis": 0.0},
                "device_force_cap": {"device": "virtuose6d-desktop"}}.get(dotted, {})
 
     def value(v):
