@@ -117,8 +117,11 @@ def _accumulate_jt(F, Js, out):
 
 
 @_jit
-def sphere_pairs(A, ra, JA, B, rb, JB, rho, alpha, beta, floor):
+def sphere_pairs(A, ra, JA, B, rb, JB, rho, alpha, beta, floor, with_b=True):
     """Eq 5 over all pairs (A_i, B_j): value, dH/dq_A, dH/dq_B, smallest d_ij.
+
+    ``with_b`` False skips B's forces (dH/dq_B is then zeros): what the difference steps of
+    grad_qA H with B fixed need; dH/dq_A is the same to the last bit.
 
     Per sphere A_i, three passes over B: differences and distances (branch-free, so the
     compiler vectorises the square roots), the barrier (a scalar exp each), then the forces.
@@ -132,7 +135,7 @@ def sphere_pairs(A, ra, JA, B, rb, JB, rho, alpha, beta, floor):
     FA = np.empty((Sa, 3))
     FBx, FBy, FBz = np.zeros(Sb), np.zeros(Sb), np.zeros(Sb)
     DX, DY, DZ = np.empty(Sb), np.empty(Sb), np.empty(Sb)
-    dist, d, slope = np.empty(Sb), np.empty(Sb), np.empty(Sb)
+    dist, d, slope, scale = np.empty(Sb), np.empty(Sb), np.empty(Sb), np.empty(Sb)
     value = 0.0
     margin = np.inf
     for i in range(Sa):
@@ -149,21 +152,25 @@ def sphere_pairs(A, ra, JA, B, rb, JB, rho, alpha, beta, floor):
         fx = fy = fz = 0.0
         for j in range(Sb):
             g = slope[j] / dist[j] if dist[j] > 1e-12 else 0.0  # coincident centres: no direction
-            gx, gy, gz = g * DX[j], g * DY[j], g * DZ[j]
-            fx += gx
-            fy += gy
-            fz += gz
-            FBx[j] -= gx
-            FBy[j] -= gy
-            FBz[j] -= gz
+            scale[j] = g
+            fx += g * DX[j]
+            fy += g * DY[j]
+            fz += g * DZ[j]
         FA[i, 0], FA[i, 1], FA[i, 2] = fx, fy, fz
-    FB = np.empty((Sb, 3))
-    for j in range(Sb):
-        FB[j, 0], FB[j, 1], FB[j, 2] = FBx[j], FBy[j], FBz[j]
+        if with_b:  # a separate pass: a branch in the loop above would stop its vectorisation
+            for j in range(Sb):
+                g = scale[j]
+                FBx[j] -= g * DX[j]
+                FBy[j] -= g * DY[j]
+                FBz[j] -= g * DZ[j]
     grad_a = np.zeros(JA.shape[2])
     grad_b = np.zeros(JB.shape[2])
     _accumulate_jt(FA, JA, grad_a)
-    _accumulate_jt(FB, JB, grad_b)
+    if with_b:
+        FB = np.empty((Sb, 3))
+        for j in range(Sb):
+            FB[j, 0], FB[j, 1], FB[j, 2] = FBx[j], FBy[j], FBz[j]
+        _accumulate_jt(FB, JB, grad_b)
     return value, grad_a, grad_b, margin
 
 
@@ -241,7 +248,7 @@ def _add(out, g):
 
 
 @_jit
-def constraint_cost(snap_a, snap_b, data_a, data_b, obstacles, plan, shapes):
+def constraint_cost(snap_a, snap_b, data_a, data_b, obstacles, plan, shapes, a_only=False):
     """H (eq 6, extended by h_E and optional self-collision) in one call: the built-in terms listed
     in ``plan``, each by its own kernel, in the plan's order and summed in that order (so the result
     equals summing the terms' ``evaluate`` one by one, to the last bit).
@@ -253,6 +260,10 @@ def constraint_cost(snap_a, snap_b, data_a, data_b, obstacles, plan, shapes):
     (the ``KIND_*`` codes above) and side (0 A, 1 B);
     ``shapes`` (T, 4): each planned term's barrier (rho, alpha, beta, floor).
     Returns H, dH/dq_a, dH/dq_b and per-term values, margins and violation flags (plan order).
+
+    ``a_only`` True computes dH/dq_a alone, equal to the full call's to the last bit (its sums
+    run in the same order): B's own terms are skipped and h_C leaves out B's forces. H, dH/dq_b
+    and the per-term results are then NaN (zeros for dH/dq_b), not to be used.
     """
     n_terms = plan.shape[0]
     values = np.empty(n_terms)
@@ -263,6 +274,9 @@ def constraint_cost(snap_a, snap_b, data_a, data_b, obstacles, plan, shapes):
     planes, normals, box_c, box_h, box_r = obstacles
     for t in range(n_terms):
         kind, side = plan[t, 0], plan[t, 1]
+        if a_only and side == 1:  # h_C sits on side 0: only B's own terms are skipped
+            values[t], margins[t], violated[t] = np.nan, np.nan, False
+            continue
         sh = shapes[t]
         q, J, dJ, C, SJ = snap_a if side == 0 else snap_b
         r, lim, gamma, use, pairs = data_a if side == 0 else data_b
@@ -278,7 +292,7 @@ def constraint_cost(snap_a, snap_b, data_a, data_b, obstacles, plan, shapes):
             _add(grad, df * dw)
         elif kind == KIND_COLLISION:
             v, ga, gb, m = sphere_pairs(snap_a[3], data_a[0], snap_a[4], snap_b[3], data_b[0], snap_b[4],
-                                        sh[0], sh[1], sh[2], sh[3])
+                                        sh[0], sh[1], sh[2], sh[3], not a_only)
             values[t], margins[t], violated[t] = v, m, m <= 0.0
             _add(grad_a, ga)
             _add(grad_b, gb)
@@ -293,4 +307,6 @@ def constraint_cost(snap_a, snap_b, data_a, data_b, obstacles, plan, shapes):
     total = 0.0
     for k in range(n_terms):
         total += values[k]
+    if a_only:
+        total = np.nan
     return total, grad_a, grad_b, values, margins, violated

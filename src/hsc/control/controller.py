@@ -262,7 +262,8 @@ class SharedController:
         applied = interface_map(law, self.params, self.R_world_master, null_space_world=a.N_world,
                                 translation_only=bool(a.status.value & _A_TARGET_TOO_CLOSE), selection=a.selection,
                                 autonomous_columns=self.autonomy.autonomous_columns)
-        return Command(qdot_a, qdot_b, force, mode, status, self._locked_axes(law),
+        return Command(qdot_a, qdot_b, force, mode, status,
+                       self._locked_axes(law, bool(a.status.value & _A_TARGET_TOO_CLOSE)),
                        cost, feature, a.distance, raw, kin_a.T_world_tool, kin_b.T_world_tool, a.qdot, b.qdot, S,
                        applied)
 
@@ -282,9 +283,13 @@ class SharedController:
                        np.zeros_like(qdot_b), None,
                        interface_map(law, self.params, self.R_world_master, selection=self.autonomy.selection))
 
-    def _locked_axes(self, law: Mode) -> np.ndarray:
-        """(6,) bool: the master axes the law leaves unused (footnote 1; near the object the autonomy level's)."""
-        return (self.autonomy.locked_axes if law is Mode.NEAR else LOCKED_AXES[law]).copy()
+    def _locked_axes(self, law: Mode, translation_only: bool = False) -> np.ndarray:
+        """(6,) bool: the master axes the law leaves unused (footnote 1): near the object the autonomy
+        level's; in the near phase's translation fallback those of the paper's level at every level
+        (the operator translates along all three axes there)."""
+        if law is Mode.NEAR and not translation_only:
+            return self.autonomy.locked_axes.copy()
+        return LOCKED_AXES[law].copy()
 
     def _limit_both(self, qdot_a: np.ndarray, qdot_b: np.ndarray,
                     observation: Observation) -> tuple[np.ndarray, np.ndarray, int]:

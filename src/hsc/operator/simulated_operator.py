@@ -29,6 +29,7 @@ from collections import deque
 import numpy as np
 
 from hsc.conditions import Condition
+from hsc.control.autonomy import APPROACH_COLUMN
 from hsc.control.controller import Command
 from hsc.control.status import Mode
 from hsc.devices.master_dynamics import MasterDevice
@@ -264,6 +265,8 @@ class SimulatedOperator:
             return
         if not task.started:  # the first movement is planned too (movement_pause)
             task.start()
+        interface = command.interface
+        task.approach_autonomous = interface is not None and APPROACH_COLUMN in interface.autonomous_columns
         goal, orient = task.goal_and_orientation(seen)
         if now < task.pause_until and not clutch.engaged:  # rotating the map mentally: hold still
             self.wanted_handle_twist = np.zeros(6)

@@ -63,6 +63,7 @@ class Percept(NamedTuple):
     gripper_opening: float
 
 
+_HORIZONTAL = np.array([1.0, 1.0, 0.0])  # keeps the horizontal part of a world vector
 _MOVEMENTS = (Phase.APPROACH, Phase.BACK_OFF, Phase.DESCEND, Phase.LIFT)  # phases that start a movement
 
 
@@ -159,6 +160,9 @@ class GraspTask:
         self._residual = np.zeros(3)
         self.pause_until = -math.inf  # [s] mental rotation before a movement (movement_pause)
         self.started = False  # whether the first percept has been acted on
+        # whether the interface's autonomy drives the distance to the cube (an autonomy level with the
+        # approach, hsc.control.autonomy); set by the operator from each tick's published map
+        self.approach_autonomous = False
 
     @property
     def gripper_closed(self) -> bool:
@@ -189,7 +193,12 @@ class GraspTask:
             # in shared control the descent runs along the bearing the autonomy points (eq 11): the
             # pre-grasp point only needs to be reached roughly (twice the tolerance)
             reach = prof.position_tolerance * (2.0 if self.condition.shared_control else 1.0)
-            if _norm(goal - p_g) < reach and ori_ok:
+            # when the autonomy drives the distance, the height above the cube is not the operator's to
+            # set: the gripper is over the cube once it is there horizontally
+            offset = goal - p_g
+            if self.approach_autonomous:
+                offset = offset * _HORIZONTAL
+            if _norm(offset) < reach and ori_ok:
                 self._enter(Phase.DESCEND)
         if self.phase is Phase.DESCEND:
             goal = p_c.copy()
