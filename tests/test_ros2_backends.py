@@ -281,7 +281,7 @@ def test_objects_world_frame_and_bad_points(domain, peer):
         p.header.frame_id = "world"
         p.point.x, p.point.y, p.point.z = 0.5, -0.2, 0.3
         assert peer.publish_until(obj_pub, p, lambda: objects._object is not None)
-        with pytest.raises(DeviceError, match="no point received yet"):
+        with pytest.raises(DeviceError, match="nothing received yet on /hsc/target_b"):
             objects.read()
         p2 = PointStamped()
         p2.point.x = 1.0  # empty frame_id: accepted as world
@@ -301,6 +301,47 @@ def test_objects_world_frame_and_bad_points(domain, peer):
         nan.point.z = math.inf
         peer.publish_until(obj_pub, nan, lambda: "non-finite" in str(objects.rejection))
         np.testing.assert_allclose(objects.read().object_a, [0.5, -0.2, 0.3])
+        assert objects.read().object_a_rotation is None  # no orientation topic configured
+    finally:
+        objects.close()
+
+
+def test_objects_orientation_from_a_pose_topic(domain, peer):
+    """The autonomy levels with roll need the object's orientation: a PoseStamped's quaternion
+    (x, y, z, w), normalised; zero or non-finite ones and other frames are dropped; the sample's age
+    includes the pose stream."""
+    from geometry_msgs.msg import PointStamped, PoseStamped
+
+    from hsc.devices.ros2_objects import Ros2Objects
+
+    objects = Ros2Objects(open_timeout=0.0, target_topic=None, held_topic=None, orientation_topic="/sim/cube_pose")
+    objects.open()
+    try:
+        obj_pub = peer.publisher(PointStamped, "/hsc/object_a")
+        pose_pub = peer.publisher(PoseStamped, "/sim/cube_pose")
+        p = PointStamped()
+        p.point.x = 0.4
+        assert peer.publish_until(obj_pub, p, lambda: objects._object is not None)
+        assert objects.sample_age(time.monotonic()) == math.inf
+        with pytest.raises(DeviceError, match="nothing received yet on /sim/cube_pose"):
+            objects.read()
+        pose = PoseStamped()
+        pose.header.frame_id = "world"
+        half = math.pi / 8  # 45 deg about z, given unnormalised (x2)
+        pose.pose.orientation.z, pose.pose.orientation.w = 2 * math.sin(half), 2 * math.cos(half)
+        assert peer.publish_until(pose_pub, pose, lambda: objects._orientation is not None)
+        c = math.cos(math.pi / 4)
+        np.testing.assert_allclose(objects.read().object_a_rotation, [[c, -c, 0.0], [c, c, 0.0], [0.0, 0.0, 1.0]],
+                                   atol=1e-12)
+        zero = PoseStamped()
+        zero.pose.orientation.w = 0.0
+        peer.publish_until(pose_pub, zero, lambda: "zero or non-finite quaternion" in str(objects.rejection))
+        other = PoseStamped()
+        other.header.frame_id = "camera"
+        other.pose.orientation.w = 1.0
+        peer.publish_until(pose_pub, other,
+                           lambda: "pose on /sim/cube_pose in frame 'camera'" in str(objects.rejection))
+        np.testing.assert_allclose(objects.read().object_a_rotation[0, 1], -c, atol=1e-12)  # the good one kept
     finally:
         objects.close()
 

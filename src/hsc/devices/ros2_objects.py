@@ -5,9 +5,13 @@
 - in: ``geometry_msgs/PointStamped`` on ``target_topic`` (default ``/hsc/target_b``): the point arm B
   keeps in view [m], W;
 - in (optional): ``std_msgs/Bool`` on ``held_topic`` (default ``/hsc/object_held``): the gripper's
-  grasp sensor (true = the object is in the fingers); false until a message arrives.
+  grasp sensor (true = the object is in the fingers); false until a message arrives;
+- in (optional): ``geometry_msgs/PoseStamped`` on ``orientation_topic`` (default None; ``hsc sim-robot``
+  publishes ``/sim/cube_pose``): the orientation of A's object, W from object axes, which the autonomy
+  levels with roll need (``ObjectSample.object_a_rotation``; its position is not used). When set, the
+  sample's age includes it.
 
-There is no TF lookup: a point whose header names a frame other than ``world_frame`` (default
+There is no TF lookup: a point (or pose) whose header names a frame other than ``world_frame`` (default
 ``world``; empty accepts any) is dropped, as is one with a non-finite coordinate (counted;
 :attr:`rejection` says why). The sample's age is that of the older of the two points, so the
 loop's timeout notices when either stream stops.
@@ -24,7 +28,7 @@ import numpy as np
 
 from hsc.devices.base import ObjectSample
 from hsc.errors import DeviceLost, DeviceUnavailable
-from hsc.ros2.node import RosNode, qos_state
+from hsc.ros2.node import RosNode, qos_state, quaternion_matrix
 from hsc.validation import nonnegative_number
 
 __all__ = ["Ros2Objects"]
@@ -40,9 +44,11 @@ class Ros2Objects:
     def __init__(self, *, node: RosNode | None = None, object_topic: str = "/hsc/object_a",
                  target_topic: str | None = "/hsc/target_b", held_topic: str | None = "/hsc/object_held",
                  world_frame: str = "world", open_timeout: float = 5.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, orientation_topic: str | None = None) -> None:
         nonnegative_number(open_timeout, "open_timeout", unit="s")
         self.object_topic, self.target_topic, self.held_topic = object_topic, target_topic, held_topic
+        self.orientation_topic = orientation_topic
+        self._orientation: tuple[float, np.ndarray] | None = None  # (arrival [s], (3, 3) R_W_object)
         self.world_frame = str(world_frame)
         self.open_timeout = float(open_timeout)
         self._clock = clock
@@ -60,7 +66,7 @@ class Ros2Objects:
             return
         if self._node is None:
             self._node = RosNode("hsc_objects")
-        from geometry_msgs.msg import PointStamped
+        from geometry_msgs.msg import PointStamped, PoseStamped
         from std_msgs.msg import Bool
 
         node = self._node.node
@@ -69,9 +75,11 @@ class Ros2Objects:
             self._subs.append(node.create_subscription(PointStamped, self.target_topic, self._on_target, qos_state()))
         if self.held_topic:
             self._subs.append(node.create_subscription(Bool, self.held_topic, self._on_held, qos_state()))
+        if self.orientation_topic:
+            self._subs.append(node.create_subscription(PoseStamped, self.orientation_topic, self._on_orientation,
+                                                       qos_state()))
         if self.open_timeout > 0 and not self._node.wait_for(self._complete, self.open_timeout):
-            missing = [t for t, v in ((self.object_topic, self._object), (self.target_topic, self._target))
-                       if t and v is None]
+            missing = [t for t, v in self._streams() if t and v is None]
             self.close()
             raise DeviceUnavailable(f"objects: no point on {' and '.join(missing)} within {self.open_timeout:g} s; "
                                     "is the object tracker (or `hsc sim-robot`) running in the same ROS_DOMAIN_ID?")
@@ -92,8 +100,12 @@ class Ros2Objects:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _streams(self) -> tuple[tuple[str | None, tuple[float, np.ndarray] | None], ...]:
+        return ((self.object_topic, self._object), (self.target_topic, self._target),
+                (self.orientation_topic, self._orientation))
+
     def _complete(self) -> bool:
-        return self._object is not None and (not self.target_topic or self._target is not None)
+        return all(value is not None for topic, value in self._streams() if topic)
 
     def _point(self, msg: Any, topic: str) -> tuple[float, np.ndarray] | None:
         arrived = self._clock()
@@ -122,19 +134,38 @@ class Ros2Objects:
     def _on_held(self, msg: Any) -> None:
         self._held = bool(msg.data)
 
+    def _on_orientation(self, msg: Any) -> None:
+        arrived, topic = self._clock(), str(self.orientation_topic)
+        frame = msg.header.frame_id
+        if self.world_frame and frame and frame != self.world_frame:
+            self.rejected_count += 1
+            self._rejected = f"objects: pose on {topic} in frame {frame!r}, expected {self.world_frame!r} (dropped)"
+            return
+        o = msg.pose.orientation
+        R = quaternion_matrix(o.x, o.y, o.z, o.w)
+        if R is None:
+            self.rejected_count += 1
+            self._rejected = f"objects: pose on {topic} has a zero or non-finite quaternion (dropped)"
+            return
+        self._orientation = (arrived, R)
+
     def read(self) -> ObjectSample:
-        obj, target = self._object, self._target
-        if obj is None or (self.target_topic and target is None):
-            raise DeviceLost(f"objects: no point received yet on {self.object_topic}"
-                             + (f" and {self.target_topic}" if self.target_topic else ""))
-        stamp = obj[0] if target is None else min(obj[0], target[0])
-        return ObjectSample(stamp, obj[1], None if target is None else target[1], object_held=self._held)
+        obj, target, orientation = self._object, self._target, self._orientation
+        if not self._complete():
+            missing = [t for t, v in self._streams() if t and v is None]
+            raise DeviceLost(f"objects: nothing received yet on {' and '.join(str(t) for t in missing)}")
+        assert obj is not None
+        return ObjectSample(self._oldest(), obj[1], None if target is None else target[1], object_held=self._held,
+                            object_a_rotation=None if orientation is None else orientation[1])
+
+    def _oldest(self) -> float:
+        """[s] arrival of the oldest configured stream's last message."""
+        return min(value[0] for topic, value in self._streams() if topic and value is not None)
 
     def sample_age(self, now: float) -> float:
-        obj, target = self._object, self._target
-        if obj is None or (self.target_topic and target is None):
+        if not self._complete():
             return math.inf
-        return now - (obj[0] if target is None else min(obj[0], target[0]))
+        return now - self._oldest()
 
     @property
     def rejection(self) -> str | None:
