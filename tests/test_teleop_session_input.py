@@ -129,6 +129,17 @@ def test_changes_wait_for_the_next_tick(inputs: SessionInput, tmp_path) -> None:
     assert inputs._pending_rebuild and inputs.message == "loaded mine.toml"
 
 
+def test_the_autonomy_level_is_a_parameter_change_for_the_next_tick(inputs: SessionInput) -> None:
+    assert inputs.autonomy == "pointing"
+    assert inputs.set_autonomy("pointing") == "pointing" and not inputs._pending_rebuild
+    assert inputs.set_autonomy(" Pointing+Roll ") == "pointing+roll" and inputs._pending_rebuild
+    assert inputs.tuning.params.control.autonomy == "pointing+roll" and inputs.message == "autonomy pointing+roll"
+    inputs._pending_rebuild = False
+    with pytest.raises(InvalidParameter, match="unknown autonomy level 'full'; valid: none, pointing"):
+        inputs.set_autonomy("full")
+    assert not inputs._pending_rebuild and inputs.autonomy == "pointing+roll"
+
+
 def test_buttons_and_a_closed_tab(inputs: SessionInput) -> None:
     inputs.set_gripper(True)
     inputs.set_spring(True)

@@ -323,6 +323,9 @@ def test_condition_tuning_reset_and_stop_b(paper):
     snap = s.tick(1.0)
     q_home, _ = paper.configuration("home")
     assert np.allclose(s.snapshot().q_a, q_home, atol=2e-3) and snap.message == "reset"
+    s.set_autonomy("pointing+approach")  # the page's autonomy dropdown
+    s.tick(1.01)
+    assert s.controller.autonomy.name == "pointing+approach" and s.controller.params.k_B1 == 0.5
 
 
 def test_ghost_operator_drives_and_holds_the_handle(paper):

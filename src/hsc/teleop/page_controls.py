@@ -18,6 +18,7 @@ import viser
 
 from hsc.conditions import ALL_CONDITIONS
 from hsc.errors import HscError
+from hsc.params import AUTONOMY_LEVEL_NAMES
 from hsc.teleop.feature_view import feature_image
 from hsc.teleop.gui_values import GuiValues
 from hsc.teleop.page_tabs import client_holder
@@ -67,6 +68,9 @@ class ControlPanel:
                                                initial_value=session.condition.name,
                                                hint="S/T shared control or teleoperation, H haptic cues, R reactive B")
             self._condition.on_update(self._on_condition)
+            self._autonomy = gui.add_dropdown("autonomy", AUTONOMY_LEVEL_NAMES, initial_value=session.autonomy,
+                                              hint="what arm A's autonomy takes near the object (docs/control.md)")
+            self._autonomy.on_update(self._on_autonomy)
             close = gui.add_button("close gripper")
             close.on_click(lambda e: session.set_gripper(True))
             opening = gui.add_button("open gripper")
@@ -146,7 +150,8 @@ class ControlPanel:
             f"overruns {overruns}{rtt}")
         self._message.content = snap.message
         for handle, value in ((self._ghost, snap.ghost), (self._spring, snap.spring),
-                              (self._condition, snap.condition), (self._use_spacemouse, self.spacemouse.active)):
+                              (self._condition, snap.condition), (self._use_spacemouse, self.spacemouse.active),
+                              (self._autonomy, self.session.autonomy)):
             if handle.value != value:  # changed by the command line, the session or a device
                 self._values.assign(handle, value)
         if heartbeat_error:
@@ -163,6 +168,15 @@ class ControlPanel:
         except HscError as exc:
             self._message.content = f"**refused:** {exc}"
             self._values.assign(self._condition, self.session.condition.name)
+
+    def _on_autonomy(self, event: Any) -> None:
+        if not self._values.from_page():
+            return
+        try:
+            self.session.set_autonomy(self._autonomy.value)
+        except HscError as exc:
+            self._message.content = f"**refused:** {exc}"
+            self._values.assign(self._autonomy, self.session.autonomy)
 
     def _on_ghost(self, event: Any) -> None:
         """Only a tab with the handle free or its own may start the ghost (session.set_ghost)."""

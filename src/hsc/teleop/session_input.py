@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from hsc.conditions import Condition
+from hsc.control.autonomy import autonomy_level
 from hsc.devices.profiles import DeviceProfile
 from hsc.errors import InvalidConfiguration
 from hsc.params import SystemParams
@@ -178,6 +179,23 @@ class SessionInput:
                 self._pending_rebuild = True
                 self._message = f"condition {cond.name}"
         return cond
+
+    @property
+    def autonomy(self) -> str:
+        """The autonomy level in force near the object (``control.autonomy``, hsc.control.autonomy)."""
+        return self.tuning.params.control.autonomy
+
+    def set_autonomy(self, name: str) -> str:
+        """Switch arm A's autonomy level near the object (InvalidParameter lists the valid names); in
+        force from the next tick, like a parameter change."""
+        level = autonomy_level(name).name
+        with self._lock:
+            if level != self.tuning.params.control.autonomy:
+                self.tuning.params = self.tuning.params.with_overrides({"control.autonomy": level})
+                self.tuning.version += 1
+                self._pending_rebuild = True
+                self._message = f"autonomy {level}"
+        return level
 
     def request_reset(self) -> None:
         """Arms to home, objects to their layout poses, gripper open (at the next tick)."""
