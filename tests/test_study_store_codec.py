@@ -89,7 +89,10 @@ def test_a_folder_accepts_its_own_settings_and_lists_each_difference() -> None:
 @pytest.mark.parametrize("name", StudyConfig.CHECKED)
 def test_every_checked_setting_is_compared(name) -> None:
     value = getattr(CONFIG, name)
-    changed = (not value) if isinstance(value, bool) else value + (1 if isinstance(value, int | float) else "x")
+    if isinstance(value, tuple):  # the autonomy levels
+        changed: object = (*value, "pointing", "none")
+    else:
+        changed = (not value) if isinstance(value, bool) else value + (1 if isinstance(value, int | float) else "x")
     diffs = CONFIG.differences(dataclasses.replace(CONFIG, **{name: changed}))
     assert len(diffs) == 1 and StudyConfig.LABELS[name] in diffs[0]
 

@@ -10,12 +10,15 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from hsc.param_sets import DEFAULT_SET, parameter_set_names
-from hsc.params import SystemParams
+from hsc.params import AUTONOMY_LEVEL_NAMES, SystemParams
 from hsc.system import DualArmSystem, paper_system
 
 # every subcommand's --params: a shipped set's name or a TOML file (hsc.param_sets, docs/parameters.md)
 PARAMS_HELP = (f"parameter set ({', '.join(parameter_set_names())}) or parameter TOML file; "
                f"default: the set {DEFAULT_SET}")
+# --autonomy of hsc trial / teleop / study (hsc.control.autonomy, docs/control.md "Autonomy levels")
+AUTONOMY_HELP = (f"autonomy level of arm A near the object, one of {', '.join(AUTONOMY_LEVEL_NAMES)} (shorthand for "
+                 "control.autonomy in the parameters; default: the parameter set's, pointing in the paper's)")
 # options that take a comma-separated vector, which may start with a minus sign
 VECTOR_OPTIONS = ("--q-a", "--q-b")
 
@@ -25,6 +28,33 @@ def floats(text: str) -> np.ndarray:
         return np.array([float(v) for v in text.replace(",", " ").split()])
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from exc
+
+
+def autonomy_levels(text: str) -> tuple[str, ...]:
+    """``--autonomy LEVEL[,LEVEL...]`` -> the levels (argparse's one-line error for an unknown or repeated one)."""
+    levels = tuple(part.strip() for part in text.split(","))
+    unknown = [level for level in levels if level not in AUTONOMY_LEVEL_NAMES]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown autonomy level {unknown[0]!r}; valid: "
+                                         f"{', '.join(AUTONOMY_LEVEL_NAMES)}")
+    if len(set(levels)) != len(levels):
+        raise argparse.ArgumentTypeError(f"a level is listed twice in {text!r}")
+    return levels
+
+
+def autonomy_level(text: str) -> str:
+    """``--autonomy LEVEL``: one level (argparse's one-line error otherwise)."""
+    levels = autonomy_levels(text)
+    if len(levels) != 1:
+        raise argparse.ArgumentTypeError(f"one autonomy level, got {text!r} (several levels: hsc study --autonomy)")
+    return levels[0]
+
+
+def with_autonomy(params: SystemParams, label: str, level: str | None) -> tuple[SystemParams, str]:
+    """(parameters, label) at ``--autonomy`` ``level`` (None: unchanged); the label names the override."""
+    if level is None:
+        return params, label
+    return params.with_overrides({"control.autonomy": level}), f"{label}, control.autonomy = {level}"
 
 
 def port(text: str) -> int:

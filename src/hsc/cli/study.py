@@ -6,13 +6,15 @@ from __future__ import annotations
 import argparse
 import sys
 
-from hsc.cli.common import PARAMS_HELP
+from hsc.cli.common import PARAMS_HELP, autonomy_levels
 from hsc.operator.population import POPULATION_TRIAL_FN, POPULATIONS
 from hsc.outputs import check_out_folder
 from hsc.param_sets import resolve_params
 
 EXAMPLES: dict[str, tuple[str, ...]] = {
-    "study": ("hsc study --subjects 15 --out out/study --workers 2", "hsc study import out/real trials.csv"),
+    "study": ("hsc study --subjects 15 --out out/study --workers 2",
+              "hsc study --subjects 10 --out out/levels --autonomy pointing,pointing+roll",
+              "hsc study import out/real trials.csv"),
 }
 
 
@@ -35,6 +37,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     study.add_argument("--timeout", type=float, default=120.0, help="simulated seconds per trial before giving up")
     study.add_argument("--params", metavar="SET|FILE", help=PARAMS_HELP)
     study.add_argument("--layout", help="scene layout TOML (default: the paper scene)")
+    study.add_argument("--autonomy", type=autonomy_levels, metavar="LEVEL[,LEVEL...]",
+                       help="autonomy level(s) of arm A near the object: several run each S condition once per "
+                       "level and each T condition once (docs/study.md); default: the parameter set's level")
     study.add_argument("--no-progress", action="store_true", help="no progress bar")
     study.add_argument("--max-trials", type=int, default=100_000,
                        help="refuse to plan more trials than this (default 100000)")
@@ -76,7 +81,9 @@ def run(args: argparse.Namespace) -> int:
         return 2
     check_out_folder(args.out)
     params, param_set = resolve_params(args.params)
-    print(f"hsc study: parameters {param_set}")
+    levels = "" if args.autonomy is None else f"; autonomy {', '.join(args.autonomy)}" + (
+        " (each S condition per level, each T condition once)" if len(args.autonomy) > 1 else "")
+    print(f"hsc study: parameters {param_set}{levels}")
     try:
         summary = run_study(args.out, args.subjects, seed=args.seed, params=params, practice=args.practice,
                             executor=args.executor, workers=args.workers, address=args.address,
@@ -84,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
                             or POPULATION_TRIAL_FN[args.population],
                             timeout=args.timeout, layout=args.layout,
                             seed_scheme=args.seed_scheme, progress=not args.no_progress,
-                            max_trials=args.max_trials)
+                            max_trials=args.max_trials, autonomy=args.autonomy)
     except StudyInterrupted as exc:
         print(f"hsc study: {exc}", file=sys.stderr)
         return 1

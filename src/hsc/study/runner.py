@@ -19,10 +19,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hsc.conditions import ALL_CONDITIONS
 from hsc.errors import InvalidParameter
 from hsc.params import SystemParams
-from hsc.study.design import StudyDesign
+from hsc.study.design import StudyDesign, TrialSpec, check_autonomy_levels
 from hsc.study.pool import (
     EXECUTORS,
     StudyInterrupted,
@@ -121,11 +120,33 @@ def rates_dict(rates: Any) -> dict[str, Any] | None:
 MAX_PLANNED_TRIALS = 100_000
 
 
+def study_levels(params: SystemParams, autonomy: str | tuple[str, ...] | list[str] | None
+                 ) -> tuple[SystemParams, tuple[str, ...]]:
+    """(parameters, design levels) of ``autonomy``: None keeps the parameters' level (the paper's
+    study); one level is written into the parameters (the study is then the paper's design at that
+    level); several give the design's levels, each S trial overriding the parameters' level."""
+    if autonomy is None:
+        return params, ()
+    levels = check_autonomy_levels(autonomy.split(",") if isinstance(autonomy, str) else autonomy)
+    if len(levels) == 1:
+        return params.with_overrides({"control.autonomy": levels[0]}), ()
+    return params, levels
+
+
+def trial_params(params_dict: dict[str, Any], spec: TrialSpec) -> dict[str, Any]:
+    """The parameters one trial runs with: the study's, at the trial's autonomy level if it has one."""
+    if not spec.autonomy:
+        return params_dict
+    return SystemParams.from_dict(params_dict).with_overrides({"control.autonomy": spec.autonomy}).to_dict()
+
+
 def study_config(subjects: int, *, seed: int = 0, params: SystemParams | str | Path | None = None,
                  practice: bool = False, timeout: float = 120.0, layout: str | Path | None = None,
                  rates: Any = None, trial_fn: str | TrialFn | None = None,
-                 seed_scheme: str = "population", max_trials: int = MAX_PLANNED_TRIALS) -> StudyConfig:
-    """The :class:`StudyConfig` a study folder is identified by (InvalidParameter beyond ``max_trials``)."""
+                 seed_scheme: str = "population", max_trials: int = MAX_PLANNED_TRIALS,
+                 autonomy: str | tuple[str, ...] | list[str] | None = None) -> StudyConfig:
+    """The :class:`StudyConfig` a study folder is identified by (InvalidParameter beyond ``max_trials``);
+    ``autonomy``: see :func:`study_levels`."""
     from hsc._version import __version__
     from hsc.layout import PAPER_LAYOUT
 
@@ -135,14 +156,15 @@ def study_config(subjects: int, *, seed: int = 0, params: SystemParams | str | P
         params = resolve_params(params)[0]
     if not isinstance(params, SystemParams):
         raise InvalidParameter(f"params must be a SystemParams or a TOML path, got {type(params).__name__}")
+    params, levels = study_levels(params, autonomy)
     positive_number(timeout, "timeout", unit="s")
     toml = params.to_toml()
     layout_path = Path(layout).resolve() if layout is not None else PAPER_LAYOUT
     if not layout_path.is_file():
         raise InvalidParameter(f"layout file not found: {layout_path}")
     rates_plain = rates_dict(rates)
-    design = StudyDesign(subjects, seed, practice, seed_scheme)  # validates
-    planned = design.subjects * (len(ALL_CONDITIONS) + (1 if practice else 0))
+    design = StudyDesign(subjects, seed, practice, seed_scheme, levels)  # validates
+    planned = design.subjects * (design.trials_per_subject + (1 if practice else 0))
     if planned > max_trials:
         raise InvalidParameter(f"{subjects} subjects plan {planned} trials; a study has at most {max_trials} trials "
                                "unless asked for more (max_trials=, hsc study --max-trials N)")
@@ -151,7 +173,7 @@ def study_config(subjects: int, *, seed: int = 0, params: SystemParams | str | P
         params_toml=toml,
         param_hash=hashlib.sha256(toml.encode()).hexdigest(), layout=str(layout) if layout is not None else "paper",
         layout_hash=_file_hash(layout_path), rates_json=json.dumps(rates_plain, sort_keys=True),
-        trial_fn=function_path(trial_fn or DEFAULT_TRIAL_FN), package_version=__version__)
+        trial_fn=function_path(trial_fn or DEFAULT_TRIAL_FN), package_version=__version__, autonomy_levels=levels)
 
 
 def _check_study_layout(layout: str | Path | None, params: Any) -> None:
@@ -168,7 +190,8 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
               practice: bool = False, executor: str = "local", workers: int | None = None,
               address: str | None = None, trial_fn: str | TrialFn | None = None, timeout: float = 120.0,
               layout: str | Path | None = None, rates: Any = None, seed_scheme: str = "population",
-              progress: bool = True, max_trials: int = MAX_PLANNED_TRIALS) -> StudySummary:
+              progress: bool = True, max_trials: int = MAX_PLANNED_TRIALS,
+              autonomy: str | tuple[str, ...] | list[str] | None = None) -> StudySummary:
     """Run (or resume) the virtual study in ``out_dir``; returns a :class:`StudySummary`.
 
     ``subjects`` simulated participants do the eight conditions in Williams-square order
@@ -180,13 +203,16 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
     done in the folder are not redone; a folder made with other settings is refused
     (:class:`~hsc.study.store.StudyFolderError`). ``executor``: ``"local"`` (processes,
     ``workers`` default ``os.cpu_count()``), ``"ray"`` (``address`` of a cluster, or a local
-    one) or ``"serial"`` (this process).
+    one) or ``"serial"`` (this process). ``autonomy``: None (the parameters' level, the paper's
+    study), one level, or several: each S condition once per level, each T condition once
+    (:func:`study_levels`, design.py).
     """
     TrialPool(executor, workers)  # validates both
     trial_fn = trial_fn or DEFAULT_TRIAL_FN
     check_importable(trial_fn, executor)
     config = study_config(subjects, seed=seed, params=params, practice=practice, timeout=timeout, layout=layout,
-                          rates=rates, trial_fn=trial_fn, seed_scheme=seed_scheme, max_trials=max_trials)
+                          rates=rates, trial_fn=trial_fn, seed_scheme=seed_scheme, max_trials=max_trials,
+                          autonomy=autonomy)
     _check_study_layout(layout, params)
     t_start = time.perf_counter()
     with StudyStore.create_simulated(out_dir, config) as store:
@@ -198,8 +224,8 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
         params_dict = SystemParams.from_dict(_toml_dict(config.params_toml)).to_dict()  # what the folder records
         rates_stored = json.loads(config.rates_json)
         layout_path = None if layout is None else str(Path(layout).resolve())
-        jobs = [TrialJob(trial_id, spec, trial_fn, params_dict, rates_stored, layout_path, config.timeout)
-                for trial_id, spec in pending]
+        jobs = [TrialJob(trial_id, spec, trial_fn, trial_params(params_dict, spec), rates_stored, layout_path,
+                         config.timeout) for trial_id, spec in pending]
         run_id = store.start_run(executor, n_workers)
         bar = _Progress(counts["total"], counts["done"], progress and bool(jobs), f"study {Path(out_dir).name}")
         ran = failed = 0

@@ -103,19 +103,20 @@ def fill_simulated(conn: sqlite3.Connection, config: StudyConfig) -> None:
     create_schema(conn)
     conn.execute(
         "INSERT INTO study (id, schema_version, kind, created, package_version, study_seed, seed_scheme, "
-        "subjects, practice, timeout, params_toml, param_hash, layout, layout_hash, rates_json, trial_fn) "
-        "VALUES (1, ?, 'simulated', ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        "subjects, practice, timeout, params_toml, param_hash, layout, layout_hash, rates_json, trial_fn, "
+        "autonomy_levels) VALUES (1, ?, 'simulated', ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         (SCHEMA_VERSION, now_utc(), config.package_version, config.seed, config.seed_scheme, config.subjects,
          int(config.practice), config.timeout, config.params_toml, config.param_hash, config.layout,
-         config.layout_hash, config.rates_json, config.trial_fn))
+         config.layout_hash, config.rates_json, config.trial_fn, ",".join(config.autonomy_levels) or None))
     design = config.design
     for subject in range(design.subjects):
         conn.execute("INSERT INTO subjects (subject, label, latin_row, source) VALUES (?, ?, ?, ?)",
                      (subject, f"S{subject:03d}", subject % len(LATIN_SQUARE), "simulated"))
     conn.executemany(
-        "INSERT INTO trials (subject, condition, position, practice, seed, status, series_file) "
-        "VALUES (?, ?, ?, ?, ?, 'pending', ?)",
-        [(t.subject, t.condition, t.position, int(t.practice), t.seed, t.series_name) for t in design.trials()])
+        "INSERT INTO trials (subject, condition, position, practice, seed, status, series_file, autonomy) "
+        "VALUES (?, ?, ?, ?, ?, 'pending', ?, ?)",
+        [(t.subject, t.condition, t.position, int(t.practice), t.seed, t.series_name, t.autonomy)
+         for t in design.trials()])
 
 
 def fill_imported(conn: sqlite3.Connection, package_version: str) -> None:

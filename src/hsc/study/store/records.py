@@ -11,7 +11,7 @@ from hsc.study.design import TrialSpec
 from hsc.study.store.errors import StudyFolderError
 from hsc.study.store.folder import OpenStudyFolder, fsync_dir
 from hsc.study.store.metric_codec import decode_metric, encode_metric
-from hsc.study.store.schema import now_utc
+from hsc.study.store.schema import has_column, now_utc
 
 
 class TrialRecords(OpenStudyFolder):
@@ -19,12 +19,17 @@ class TrialRecords(OpenStudyFolder):
 
     # ----------------------------------------------------------------- the schedule
 
+    @property
+    def _autonomy_column(self) -> str:
+        """The trials' level as SQL: the column, or '' in a folder made before it existed."""
+        return "autonomy" if has_column(self.conn, "trials", "autonomy") else "'' AS autonomy"
+
     def trial_specs(self, where: str = "1", params: Iterable[Any] = ()) -> list[tuple[int, TrialSpec]]:
         rows = self.conn.execute(
-            f"SELECT id, subject, condition, position, practice, seed FROM trials WHERE {where} "
-            "ORDER BY subject, practice DESC, position", tuple(params)).fetchall()
+            f"SELECT id, subject, condition, position, practice, seed, {self._autonomy_column} FROM trials "
+            f"WHERE {where} ORDER BY subject, practice DESC, position", tuple(params)).fetchall()
         return [(r["id"], TrialSpec(r["subject"], r["condition"], r["position"] or 0, bool(r["practice"]),
-                                    r["seed"] or 0)) for r in rows]
+                                    r["seed"] or 0, r["autonomy"])) for r in rows]
 
     def pending(self) -> list[tuple[int, TrialSpec]]:
         """Trials without a done record (pending or failed), in schedule order."""
@@ -95,6 +100,8 @@ class TrialRecords(OpenStudyFolder):
         sql = "SELECT * FROM trials" + (" WHERE " + " AND ".join(where) if where else "") + \
             " ORDER BY subject, practice DESC, position, condition"
         rows = [dict(r) for r in self.conn.execute(sql)]
+        for row in rows:
+            row.setdefault("autonomy", "")  # a folder made before the column existed: its one level
         metrics: dict[int, dict[str, Any]] = {}
         for m in self.conn.execute("SELECT trial_id, name, type, value, text FROM metrics ORDER BY trial_id, name"):
             metrics.setdefault(m["trial_id"], {})[m["name"]] = decode_metric(

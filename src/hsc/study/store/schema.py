@@ -31,7 +31,8 @@ CREATE TABLE study (
     layout TEXT,
     layout_hash TEXT,
     rates_json TEXT,
-    trial_fn TEXT
+    trial_fn TEXT,
+    autonomy_levels TEXT  -- the S conditions' autonomy levels, comma-separated (absent in older folders)
 );
 CREATE TABLE conditions (
     condition TEXT PRIMARY KEY,
@@ -61,7 +62,8 @@ CREATE TABLE trials (
     attempts INTEGER NOT NULL DEFAULT 0,
     error TEXT,
     origin TEXT NOT NULL DEFAULT 'simulated',
-    UNIQUE (subject, condition, practice)
+    autonomy TEXT NOT NULL DEFAULT '',  -- '': the study's one level (absent in older folders)
+    UNIQUE (subject, condition, autonomy, practice)
 );
 CREATE TABLE metrics (
     trial_id INTEGER NOT NULL REFERENCES trials (id) ON DELETE CASCADE,
@@ -88,6 +90,11 @@ CREATE TABLE runs (
     wall_time REAL
 );
 """
+
+
+def has_column(conn: sqlite3.Connection, table: str, column: str) -> bool:
+    """Whether ``table`` has ``column`` (folders made before a column was added lack it)."""
+    return any(row[1] == column for row in conn.execute(f"PRAGMA table_info({table})"))
 
 
 def now_utc() -> str:

@@ -88,7 +88,12 @@ class StudyStore(TrialRecords):
 
     def check_config(self, config: StudyConfig) -> None:
         """Refuse (StudyFolderError) when the folder was made with other settings."""
-        diffs = self.stored_config().differences(config)
+        stored = self.stored_config()
+        if stored.levels_text != config.levels_text:
+            raise StudyFolderError(f"{self.folder} holds a study of the autonomy levels {stored.levels_text}, this run "
+                                   f"asks for {config.levels_text}; re-run with --autonomy {stored.levels_text} or "
+                                   "choose another --out")
+        diffs = stored.differences(config)
         if diffs:
             raise StudyFolderError(
                 f"{self.folder} holds a study made with other settings, so it cannot be resumed with these:\n"
