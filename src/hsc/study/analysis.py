@@ -8,6 +8,7 @@ from typing import Any
 
 import pandas as pd
 
+from hsc.study.autonomy_stats import autonomy_analysis, paper_cells, reference_level
 from hsc.study.robust import robust_analysis
 from hsc.study.stats import (
     ALPHA,
@@ -58,10 +59,18 @@ def analyze_frame(frame: pd.DataFrame) -> dict[str, Any]:
     return out
 
 
-def store_frame(store: Any, failed_time: str = "duration") -> tuple[pd.DataFrame, pd.DataFrame | None]:
+def store_levels(store: Any) -> tuple[str, ...]:
+    """The autonomy levels a simulated study varies (() for one level, and for imported studies)."""
+    return store.stored_config().autonomy_levels if store.kind == "simulated" else ()
+
+
+def store_frame(store: Any, failed_time: str = "duration", all_levels: bool = False
+                ) -> tuple[pd.DataFrame, pd.DataFrame | None]:
     """The study frame of a :class:`~hsc.study.store.StudyStore` with its questionnaire
     (``questionnaire.csv``, hsc.study.questionnaire): effectiveness joins the ratings and the raw
-    NASA-TLX becomes column ``tlx_raw``. Returns (frame, questionnaire or None)."""
+    NASA-TLX becomes column ``tlx_raw``. In a study of several autonomy levels, the paper's eight
+    cells per subject (:func:`hsc.study.autonomy_stats.paper_cells`) unless ``all_levels``.
+    Returns (frame, questionnaire or None)."""
     from hsc.study.questionnaire import load_questionnaire
 
     questionnaire = load_questionnaire(store.folder, {r["label"]: r["subject"] for r in store.subjects()})
@@ -74,7 +83,7 @@ def store_frame(store: Any, failed_time: str = "duration") -> tuple[pd.DataFrame
     if questionnaire is not None and "tlx_raw" in questionnaire:
         frame = frame.merge(questionnaire[["subject", "condition", "tlx_raw"]], on=["subject", "condition"],
                             how="left")
-    return frame, questionnaire
+    return (frame if all_levels else paper_cells(frame, store_levels(store))), questionnaire
 
 
 def analyze_store(store: Any, failed_time: str = "duration") -> dict[str, Any]:
@@ -82,6 +91,11 @@ def analyze_store(store: Any, failed_time: str = "duration") -> dict[str, Any]:
     the study's identity."""
     frame, questionnaire = store_frame(store, failed_time)
     result = analyze_frame(frame)
+    levels = store_levels(store)
+    if len(levels) > 1:
+        result["autonomy"] = autonomy_analysis(store_frame(store, failed_time, all_levels=True)[0], levels)
+        result["notes"].append(f"autonomy levels {', '.join(levels)}: the sections before the autonomy section use "
+                               f"the S trials at {reference_level(levels)} (and every T trial)")
     if questionnaire is not None:
         from hsc.study.questionnaire import preference_summary
 
@@ -95,5 +109,6 @@ def analyze_store(store: Any, failed_time: str = "duration") -> dict[str, Any]:
     keys = ("kind", "created", "package_version", "study_seed", "seed_scheme", "subjects", "practice", "timeout",
             "param_hash", "layout", "trial_fn")
     result["study"] = {k: info[k] for k in keys}
+    result["study"]["autonomy_levels"] = list(levels)
     result["study"]["trials"] = counts
     return result

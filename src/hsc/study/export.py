@@ -1,12 +1,13 @@
 """Tidy exports of a study folder (``hsc export``): one row per trial, and optionally one per tick.
 
-The trial table has the study's identity (kind, package version, parameter hash), the trial's
-place in the design (subject and its label, condition and its three factors, position in the
-subject's order, practice, seed), its bookkeeping (status, attempts, wall time, series file),
-every metric as a column (metrics.json's keys, hsc.trial.METRIC_KEYS for simulated trials) and
-the subject's effectiveness rating when one was imported. The tick table stacks the trials'
-time series (hsc.series_schema gives each column's unit) with the subject and condition in
-front. Both are written as CSV or Parquet; Parquet keeps the types and the column units.
+The trial table has the study's identity (kind, package version, parameter hash), the trial's place
+in the design (subject and its label, condition and its three factors, autonomy level ("" when the
+study has one, or for a T condition), position in the subject's order, practice, seed), its
+bookkeeping (status, attempts, wall time, series file), every metric as a column (metrics.json's
+keys, hsc.trial.METRIC_KEYS for simulated trials) and the subject's effectiveness rating when one
+was imported. The tick table stacks the trials' time series (hsc.series_schema gives each column's
+unit) with the subject and condition in front. Both are written as CSV or Parquet; Parquet keeps the
+types and the column units.
 """
 
 from __future__ import annotations
@@ -20,8 +21,8 @@ from hsc.errors import HscError
 from hsc.study.store import StudyStore
 
 FORMATS = ("csv", "parquet")
-_TRIAL_COLUMNS = ("subject", "condition", "position", "practice", "seed", "status", "attempts", "wall_time",
-                  "series_file", "origin")
+_TRIAL_COLUMNS = ("subject", "condition", "autonomy", "position", "practice", "seed", "status", "attempts",
+                  "wall_time", "series_file", "origin")
 
 
 def trial_table(folder: str | Path, include_practice: bool = False, done_only: bool = False) -> pd.DataFrame:
@@ -51,7 +52,7 @@ def trial_table(folder: str | Path, include_practice: bool = False, done_only: b
 
 
 def tick_table(folder: str | Path, include_practice: bool = False) -> pd.DataFrame:
-    """The done trials' time series stacked: one row per tick, subject, condition and trial_id first."""
+    """The done trials' time series stacked: one row per tick, subject, condition, autonomy and trial_id first."""
     from hsc.trial_io import read_series
 
     folder = Path(folder)
@@ -76,6 +77,7 @@ def tick_table(folder: str | Path, include_practice: bool = False) -> pd.DataFra
                 columns[name] = values
         frame = pd.DataFrame(columns)
         frame.insert(0, "trial_id", trial["id"])
+        frame.insert(0, "autonomy", trial["autonomy"])
         frame.insert(0, "condition", trial["condition"])
         frame.insert(0, "subject", trial["subject"])
         frames.append(frame)

@@ -125,3 +125,49 @@ def fig5(stats: dict[str, Any], folder: str | Path, stem: str = FIG5_STEM, frame
     written = save_figure(fig, Path(folder) / stem)
     plt.close(fig)
     return written
+
+
+AUTONOMY_STEM = "fig_autonomy"
+
+
+def autonomy_figure(stats: dict[str, Any], frame: Any, folder: str | Path, stem: str = AUTONOMY_STEM) -> list[Path]:
+    """Completion time per autonomy level in each S condition: mean, bootstrap 95 % interval and every
+    subject's value (``frame``: the study frame of every level, column ``autonomy``); [] without the
+    autonomy section."""
+    section = stats.get("autonomy")
+    if not section or frame is None or "completion_time" not in frame:
+        return []
+    levels = list(section["levels"])
+    conditions = [entry["condition"] for entry in section["conditions"]]
+    if not conditions:
+        return []
+    plt = style()
+    width = 0.8 / len(levels)
+    fig, ax = plt.subplots(figsize=(max(3.4, 1.1 * len(conditions) * len(levels) ** 0.5 + 1.6), 2.9),
+                           constrained_layout=True)
+    rng = np.random.default_rng(0)  # jitter of the subject points only
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for j, level in enumerate(levels):
+        x = np.arange(len(conditions)) + (j - (len(levels) - 1) / 2) * width
+        cells = [frame.loc[(frame["condition"] == c) & (frame["autonomy"] == level), "completion_time"]
+                 .dropna().to_numpy(dtype=float) for c in conditions]
+        means = np.array([v.mean() if v.size else math.nan for v in cells])
+        intervals = np.array([bootstrap_ci(v) for v in cells]).reshape(len(cells), 2)
+        color = colors[j % len(colors)]
+        ax.bar(x, means, width=width * 0.9, color=color, alpha=0.55, edgecolor="black", linewidth=0.5, label=level)
+        ax.errorbar(x, means, yerr=[np.nan_to_num(means - intervals[:, 0]), np.nan_to_num(intervals[:, 1] - means)],
+                    fmt="none", ecolor="black", capsize=2, lw=0.8)
+        for xi, values in zip(x, cells, strict=True):
+            if values.size:
+                ax.scatter(xi + rng.uniform(-0.3, 0.3, values.size) * width, values, s=6, color="black",
+                           alpha=0.55, linewidths=0, zorder=3)
+    ax.set_xticks(np.arange(len(conditions)), conditions)
+    ax.set_ylabel(METRIC_LABELS["completion_time"])
+    ax.set_ylim(bottom=0.0)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(title="autonomy", fontsize=6, title_fontsize=6, loc="upper right", frameon=False)
+    n = stats.get("n_subjects", "?")
+    ax.set_title(f"Completion time per autonomy level (N = {n}; mean, bootstrap 95 % CI, subjects)", fontsize=7)
+    written = save_figure(fig, Path(folder) / stem)
+    plt.close(fig)
+    return written

@@ -9,7 +9,8 @@ from pathlib import Path
 from typing import Any
 
 from hsc.study.analysis import analyze_store, store_frame
-from hsc.study.figures import fig5
+from hsc.study.figures import FIG5_STEM, autonomy_figure, fig5
+from hsc.study.report_autonomy import render_autonomy
 from hsc.study.report_questionnaire import render_questionnaire
 from hsc.study.report_robust import normality_caveat, render_robust
 from hsc.study.stats import FACTOR_LABELS, LEVELS, METRIC_LABELS, significance_mark
@@ -83,6 +84,7 @@ def render_report(stats: dict[str, Any], figures: list[str]) -> str:
             ["parameter hash", str(study.get("param_hash") or "-")[:16]],
             ["layout", str(study.get("layout") or "-")],
             ["trial function", str(study.get("trial_fn") or "-")],
+            ["autonomy levels", ", ".join(study.get("autonomy_levels") or []) or "the parameter set's"],
             ["created", str(study.get("created"))],
         ])
         if counts and counts.get("done") != counts.get("total"):
@@ -176,10 +178,12 @@ def render_report(stats: dict[str, Any], figures: list[str]) -> str:
                 out += [f"Note: {note}", ""]
 
     out += render_robust(stats)
+    out += render_autonomy(stats)
     out += render_questionnaire(stats)
     if figures:
         out += ["## Figures", ""]
-        out += [f"![Fig. 5]({name})" for name in figures if name.endswith(".png")]
+        out += [f"![{'Completion time per autonomy level' if name.startswith('fig_autonomy') else 'Fig. 5'}]({name})"
+                for name in figures if name.endswith(".png")]
         out += ["", "Also as vector files: " + ", ".join(f"`{n}`" for n in figures if n.endswith((".pdf", ".svg"))),
                 ""]
     return "\n".join(out).rstrip() + "\n"
@@ -187,7 +191,8 @@ def render_report(stats: dict[str, Any], figures: list[str]) -> str:
 
 def analyze_folder(folder: str | Path, out: str | Path | None = None, failed_time: str = "duration") -> dict[str, Path]:
     """Compute the statistics of a study folder and write report.md, stats.json, fig5.pdf/svg/png
-    (into ``out``, default the study folder). ``failed_time``: see :func:`hsc.study.stats.study_frame`.
+    (and fig_autonomy.pdf/svg/png for a study of several autonomy levels) (into ``out``, default the
+    study folder). ``failed_time``: see :func:`hsc.study.stats.study_frame`.
     Returns the written paths by kind."""
     folder = Path(folder)
     target = Path(out) if out is not None else folder
@@ -196,9 +201,11 @@ def analyze_folder(folder: str | Path, out: str | Path | None = None, failed_tim
         stats = analyze_store(store, failed_time=failed_time)
         stats["study"]["runs"] = store.runs()
         frame, _ = store_frame(store, failed_time)
-    figures = fig5(stats, target, frame=frame)
+        levels_frame = store_frame(store, failed_time, all_levels=True)[0] if "autonomy" in stats else None
+    figures = fig5(stats, target, frame=frame) + autonomy_figure(stats, levels_frame, target)
     written = {"stats": _atomic_text(target / STATS_FILE, json.dumps(_json_ready(stats), indent=2) + "\n")}
     written["report"] = _atomic_text(target / REPORT_FILE, render_report(stats, [p.name for p in figures]))
     for path in figures:
-        written[path.suffix.lstrip(".")] = path
+        kind = path.suffix.lstrip(".")
+        written[kind if path.stem == FIG5_STEM else f"{path.stem.removeprefix('fig_')}_{kind}"] = path
     return written

@@ -40,7 +40,7 @@ LEVELS: dict[str, tuple[str, str]] = {"control": ("T", "S"), "haptics": ("off", 
 FACTOR_LABELS = {"control": "control (T vs S)", "haptics": "haptics (off vs on)", "arm_b": "arm B (still vs R)"}
 METRIC_LABELS = {"completion_time": "completion time [s]", "path_length": "linear motion [m]",
                  "collisions": "collisions", "effectiveness": "perceived effectiveness",
-                 "tlx_raw": "NASA-TLX (raw, 0-100)"}
+                 "tlx_raw": "NASA-TLX (raw, 0-100)", "peak_force": "peak force [N]"}
 ANOVA_METRICS: tuple[str, ...] = ("completion_time", "path_length", "collisions")
 LOWER_IS_BETTER = {"completion_time": True, "path_length": True, "collisions": True, "effectiveness": False,
                    "tlx_raw": True}
@@ -69,8 +69,9 @@ FAILED_TIME_POLICIES = ("duration", "exclude")
 
 def study_frame(trials: list[dict[str, Any]], ratings: list[dict[str, Any]] | None = None,
                 failed_time: str = "duration") -> pd.DataFrame:
-    """One row per (subject, condition) of the analysed (non-practice, done) trials: factor
-    levels, ``success`` (0/1), every numeric metric, and ``effectiveness`` from the ratings.
+    """One row per (subject, condition, autonomy level) of the analysed (non-practice, done) trials:
+    factor levels, ``autonomy`` (the trial's level, "" when the study has one; hsc.study.design),
+    ``success`` (0/1), every numeric metric, and ``effectiveness`` from the ratings.
 
     An unsuccessful trial has no completion time of its own. ``failed_time="duration"`` (default)
     uses the time the trial lasted (metric ``duration``) instead, so every subject keeps all
@@ -84,7 +85,8 @@ def study_frame(trials: list[dict[str, Any]], ratings: list[dict[str, Any]] | No
         if trial.get("practice"):
             continue
         metrics = trial.get("metrics", {})
-        row: dict[str, Any] = {"subject": int(trial["subject"]), "condition": str(trial["condition"])}
+        row: dict[str, Any] = {"subject": int(trial["subject"]), "condition": str(trial["condition"]),
+                               "autonomy": str(trial.get("autonomy") or "")}
         row.update(factor_levels(row["condition"]))
         for name, value in metrics.items():
             if name in ("subject", "condition", "seed"):
@@ -108,8 +110,10 @@ def study_frame(trials: list[dict[str, Any]], ratings: list[dict[str, Any]] | No
             frame = frame.merge(rated, on=["subject", "condition"], how="outer")
             for f in FACTORS:
                 frame[f] = [factor_levels(c)[f] for c in frame["condition"]]
-    if not frame.empty and frame.duplicated(["subject", "condition"]).any():
-        raise ValueError("more than one analysed trial for a subject and condition")
+    if not frame.empty and "autonomy" in frame:
+        frame["autonomy"] = frame["autonomy"].fillna("")  # rated cells without a trial
+    if not frame.empty and frame.duplicated([c for c in ("subject", "condition", "autonomy") if c in frame]).any():
+        raise ValueError("more than one analysed trial for a subject, condition and autonomy level")
     return frame
 
 
