@@ -52,7 +52,8 @@ def trial_table(folder: str | Path, include_practice: bool = False, done_only: b
 
 
 def tick_table(folder: str | Path, include_practice: bool = False) -> pd.DataFrame:
-    """The done trials' time series stacked: one row per tick, subject, condition, autonomy and trial_id first."""
+    """The done trials' time series stacked: one row per tick, subject, condition, trial_id first (and the
+    autonomy level after the condition in a study of several levels)."""
     from hsc.trial_io import read_series
 
     folder = Path(folder)
@@ -60,6 +61,7 @@ def tick_table(folder: str | Path, include_practice: bool = False) -> pd.DataFra
     with StudyStore.open(folder, readonly=True) as store:
         trials = store.trials(include_practice=include_practice, done_only=True)
         series_dir = store.trials_dir
+    levels_vary = any(trial["autonomy"] for trial in trials)
     for trial in trials:
         if not trial.get("series_file"):
             continue
@@ -77,7 +79,8 @@ def tick_table(folder: str | Path, include_practice: bool = False) -> pd.DataFra
                 columns[name] = values
         frame = pd.DataFrame(columns)
         frame.insert(0, "trial_id", trial["id"])
-        frame.insert(0, "autonomy", trial["autonomy"])
+        if levels_vary:
+            frame.insert(0, "autonomy", trial["autonomy"])
         frame.insert(0, "condition", trial["condition"])
         frame.insert(0, "subject", trial["subject"])
         frames.append(frame)
