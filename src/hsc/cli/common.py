@@ -52,7 +52,7 @@ def autonomy_level(text: str) -> str:
 
 def with_autonomy(params: SystemParams, label: str, level: str | None) -> tuple[SystemParams, str]:
     """(parameters, label) at ``--autonomy`` ``level`` (None: unchanged); the label names the override."""
-    if level is None:
+    if level is None or level == params.control.autonomy:
         return params, label
     return params.with_overrides({"control.autonomy": level}), f"{label}, control.autonomy = {level}"
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from hsc.cli.common import PARAMS_HELP, layout_system, port
+from hsc.cli.common import AUTONOMY_HELP, PARAMS_HELP, autonomy_level, layout_system, port, with_autonomy
 from hsc.param_sets import resolve_params
 
 EXAMPLES: dict[str, tuple[str, ...]] = {
@@ -24,6 +24,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     teleop.add_argument("--no-token", action="store_true",
                         help="serve without the access token (loopback only; Origin and Host are still checked)")
     teleop.add_argument("--params", metavar="SET|FILE", help=PARAMS_HELP + " to start from (only read)")
+    teleop.add_argument("--autonomy", type=autonomy_level, metavar="LEVEL", help=AUTONOMY_HELP)
     teleop.add_argument("--layout", help="scene layout TOML (default: the paper scene; hsc layout init writes one)")
     teleop.add_argument("--params-dir", metavar="DIR",
                         help="folder the page saves parameter files into, new files only (default ./params)")
@@ -71,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"hsc teleop: WARNING: serving on {host}, not only this machine: whoever learns the URL with "
               "its token (sent unencrypted, plain HTTP) can drive the simulated arms and save parameter files",
               file=sys.stderr)
-    params, param_set = resolve_params(args.params)
+    params, param_set = with_autonomy(*resolve_params(args.params), args.autonomy)
     params_dir = Path(args.params_dir) if args.params_dir else Path.cwd() / "params"
     config = TeleopConfig(condition=args.condition, params=params, rates=SimRates(control_hz=args.control_hz),
                           watchdog_timeout=args.watchdog_timeout, stop_b_on_loss=args.stop_b_on_loss,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from hsc.cli.common import PARAMS_HELP, layout_system
+from hsc.cli.common import AUTONOMY_HELP, PARAMS_HELP, autonomy_level, layout_system, with_autonomy
 from hsc.operator.population import POPULATIONS
 from hsc.param_sets import resolve_params
 
@@ -25,6 +25,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     trial.add_argument("--out", default="out/trial", help="output folder (default out/trial)")
     trial.add_argument("--timeout", type=float, default=120.0, help="simulated seconds before giving up")
     trial.add_argument("--params", metavar="SET|FILE", help=PARAMS_HELP)
+    trial.add_argument("--autonomy", type=autonomy_level, metavar="LEVEL", help=AUTONOMY_HELP)
     trial.add_argument("--layout", help="scene layout TOML (default: the paper scene; hsc layout init writes one)")
     trial.add_argument("--video", action="store_true", help="also write an MP4 (needs an OpenGL backend)")
     trial.add_argument("--mcap", action="store_true",
@@ -71,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     if args.perceive_a and args.vision == "truth":
         print("hsc trial: error: --perceive-a needs --vision ideal, tag or blob", file=sys.stderr)
         return 2
-    params, param_set = resolve_params(args.params)
+    params, param_set = with_autonomy(*resolve_params(args.params), args.autonomy)
     system = layout_system(args.layout, params) if args.layout else None  # a bad cell is refused here
     out = Path(args.out)
     if out.exists() and not out.is_dir():
