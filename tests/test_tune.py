@@ -260,3 +260,83 @@ def test_hsc_tune_searches_writes_and_validates(tmp_path, bowl, capsys):
     code = main(["tune", str(tmp_path / "bad"), "--weights", "speed=1"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "unknown objectives speed" in err[0]
+
+
+# ------------------------------------------------------------------------------------------ the autonomy knob
+
+
+def test_a_choice_knob_over_the_autonomy_level(tmp_path):
+    from hsc.tune import ChoiceKnob, autonomy_knob
+
+    knob = autonomy_knob(["none", "pointing+roll"])
+    assert knob.parameters == ("control.autonomy",)
+    with pytest.raises(InvalidParameter, match="knob control.autonomy: ControlParams.autonomy must be one of none"):
+        autonomy_knob(["pointing", "sideways"])
+    with pytest.raises(InvalidParameter, match="control.k_B2 is not a word-valued parameter"):
+        ChoiceKnob("gain", ("0.5", "1.0"), ("control.k_B2",))
+    with pytest.raises(InvalidParameter, match="listed twice"):
+        autonomy_knob(["none", "none"])
+    space = BOWL_SPACE.with_knob(knob)
+    assert space.point_of(STUDY_PARAMS)["control.autonomy"] == "none"  # the base's pointing is not a choice
+    assert default_space(autonomy_levels=["pointing", "none"]).point_of(STUDY_PARAMS)["control.autonomy"] == "pointing"
+    point = {"cost.collision.rho": 1e-3, "control.k_B2": 0.5, "control.autonomy": "pointing+roll"}
+    assert space.apply(STUDY_PARAMS, point).control.autonomy == "pointing+roll"
+    with pytest.raises(InvalidParameter, match="'pointing' is not one of none, pointing[+]roll"):
+        space.overrides(dict(point, **{"control.autonomy": "pointing"}))
+    path = tmp_path / "space.toml"
+    path.write_text('[knobs.level]\nchoices = ["pointing", "pointing+approach"]\ntargets = ["control.autonomy"]\n'
+                    '[knobs."control.k_B2"]\nlow = 0.1\nhigh = 1.0\n')
+    loaded = load_space(path)
+    assert loaded.knobs[0] == ChoiceKnob("level", ("pointing", "pointing+approach"), ("control.autonomy",))
+    path.write_text('[knobs.level]\nchoices = ["pointing"]\nlow = 1.0\ntargets = ["control.autonomy"]\n')
+    with pytest.raises(InvalidParameter, match="unknown keys low [(]a knob with choices"):
+        load_space(path)
+
+
+def test_the_search_finds_the_best_autonomy_level(tmp_path, bowl):
+    import tune_standin
+
+    from hsc.tune import autonomy_knob
+
+    config = TuneConfig(subjects=(0,), conditions=("SHR",), weights={"completion_time": 1.0}, sampler_seed=2,
+                        trial_fn_override=BOWL)
+    levels = ("none", "pointing", "pointing+roll", "pointing+approach")
+    space = SearchSpace((Knob("control.k_B2", 0.05, 1.0),)).with_knob(autonomy_knob(levels))
+    summary = run_tune(tmp_path / "a", 24, config, space=space, executor="serial")
+    best = SystemParams.load(summary.best_file)
+    assert best.control.autonomy == tune_standin.BEST_LEVEL and summary.best_choices == {
+        "control.autonomy": tune_standin.BEST_LEVEL}
+    assert 'autonomy = "pointing+roll"' in summary.best_file.read_text()
+    points = pd.read_csv(tmp_path / "a" / "points.csv")
+    assert points.loc[0, "params_control.autonomy"] == "pointing"  # the base set first
+    assert set(points["params_control.autonomy"]) <= set(levels) and points["params_control.autonomy"].nunique() > 2
+
+
+def test_hsc_tune_searches_the_autonomy_level_and_validates_at_it(tmp_path, bowl, capsys):
+    from hsc.cli import main
+    from hsc.study.store import StudyStore
+    from tests.test_cli_errors import one_line_error
+
+    out = tmp_path / "cli"
+    code = main(["tune", str(out), "--points", "12", "--subjects", "0", "--conditions", "SHR", "--trial-fn", BOWL,
+                 "--executor", "serial", "--weights", "completion_time=1", "--validate-subjects", "2",
+                 "--autonomy-levels", "none,pointing+roll", "--space", str(_k_b2_space(tmp_path))])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert "control.autonomy pointing+roll -> " in text
+    report = (out / "validation" / "report.md").read_text()
+    assert "Autonomy level: base pointing, tuned pointing+roll." in report
+    with StudyStore.open(out / "validation" / "tuned", readonly=True) as store:
+        assert 'autonomy = "pointing+roll"' in store.info["params_toml"]
+        shr = [t["metrics"]["completion_time"] for t in store.trials() if t["condition"] == "SHR"]
+    with StudyStore.open(out / "validation" / "base", readonly=True) as store:
+        shr_base = [t["metrics"]["completion_time"] for t in store.trials() if t["condition"] == "SHR"]
+    assert np.mean(shr) < np.mean(shr_base)  # the tuned level is 2 s faster in the double
+    line = one_line_error(capsys, ["tune", str(tmp_path / "bad"), "--autonomy-levels", "pointing,upside"])
+    assert "unknown autonomy level 'upside'; valid: none, pointing" in line
+
+
+def _k_b2_space(tmp_path: Path) -> Path:
+    path = tmp_path / "k_b2.toml"
+    path.write_text('[knobs."control.k_B2"]\nlow = 0.05\nhigh = 1.0\n')
+    return path

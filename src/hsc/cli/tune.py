@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from hsc.cli.common import PARAMS_HELP
+from hsc.cli.common import PARAMS_HELP, autonomy_levels
 from hsc.operator.population import POPULATIONS
 from hsc.outputs import check_out_folder
 from hsc.param_sets import resolve_params
@@ -27,6 +27,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     tune.add_argument("--params", metavar="SET|FILE", help="base set, the search's first point: " + PARAMS_HELP)
     tune.add_argument("--space", metavar="FILE", help="knobs TOML (default: barrier shapes, B's gains, the matched "
                       "operator gain; docs/tuning.md)")
+    tune.add_argument("--autonomy-levels", type=autonomy_levels, metavar="LEVEL,LEVEL[,...]",
+                      help="also search the autonomy level of arm A near the object among these (a categorical knob "
+                      "over control.autonomy, added to the default space or --space)")
     tune.add_argument("--free-gains", action="store_true", help="search k_A, k_A1, k_A2 and k_M separately (the "
                       "passivity relations of sec. III are then not kept); only with the default space")
     tune.add_argument("--population", choices=POPULATIONS, default="expert", help="simulated participants")
@@ -56,7 +59,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from hsc.sim.config import SimRates
     from hsc.study.pool import StudyInterrupted
-    from hsc.tune import TuneConfig, default_space, load_space, run_tune
+    from hsc.tune import TuneConfig, autonomy_knob, default_space, load_space, run_tune
     from hsc.tune.objectives import DEFAULT_WEIGHTS
     from hsc.tune.search import parse_weights, subjects_from
 
@@ -70,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
     check_out_folder(args.out, "search folder")
     base, label = resolve_params(args.params)
     space = load_space(args.space) if args.space else default_space(free_gains=args.free_gains)
+    if args.autonomy_levels is not None:
+        space = space.with_knob(autonomy_knob(args.autonomy_levels))
     config = TuneConfig(subjects=subjects_from(args.subjects), conditions=tuple(
         c.strip() for c in args.conditions.split(",") if c.strip()), population=args.population, seed=args.seed,
         timeout=args.timeout, mode=args.mode, weights=parse_weights(args.weights) if args.weights else
@@ -96,7 +101,9 @@ def run(args: argparse.Namespace) -> int:
     if summary.best_file is None or summary.best_values is None:
         print("  no point completed; nothing to write", file=sys.stderr)
         return 1
-    print(f"  best: {', '.join(f'{k} {v:.4g}' for k, v in summary.best_values.items())} -> {summary.best_file}")
+    chosen = "".join(f", {k} {v}" for k, v in summary.best_choices.items())
+    print(f"  best: {', '.join(f'{k} {v:.4g}' for k, v in summary.best_values.items())}{chosen} -> "
+          f"{summary.best_file}")
     if summary.pareto_files:
         print(f"  Pareto front: {len(summary.pareto_files)} points in {summary.folder / 'pareto'}")
     if args.validate_subjects:

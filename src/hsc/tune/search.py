@@ -34,7 +34,7 @@ from hsc.study.design import CONDITION_NAMES, TrialSpec, condition_order
 from hsc.study.pool import TrialJob, TrialPool, check_importable
 from hsc.study.runner import DEFAULT_TRIAL_FN, rates_dict
 from hsc.tune.objectives import DEFAULT_WEIGHTS, OBJECTIVES, check_weights, evaluate, record_of, weighted_score
-from hsc.tune.space import SearchSpace, default_space
+from hsc.tune.space import ChoiceKnob, SearchSpace, default_space
 
 log = logging.getLogger(__name__)
 
@@ -108,6 +108,7 @@ class TuneSummary:
     best_file: Path | None
     pareto_files: list[Path] = field(default_factory=list)
     recovered: int = 0
+    best_choices: dict[str, str] = field(default_factory=dict)  # the best point's choice knobs (autonomy level)
 
 
 def _optuna() -> Any:
@@ -168,8 +169,15 @@ def _open_study(optuna: Any, folder: Path, config: TuneConfig, space: SearchSpac
     return study
 
 
-def _suggest(trial: Any, space: SearchSpace) -> dict[str, float]:
-    return {k.name: float(trial.suggest_float(k.name, k.low, k.high, log=k.log)) for k in space.knobs}
+def _suggest(trial: Any, space: SearchSpace) -> dict[str, float | str]:
+    """One point: a float per number knob, a word per choice knob (Optuna's categorical distribution)."""
+    point: dict[str, float | str] = {}
+    for k in space.knobs:
+        if isinstance(k, ChoiceKnob):
+            point[k.name] = str(trial.suggest_categorical(k.name, list(k.choices)))
+        else:
+            point[k.name] = float(trial.suggest_float(k.name, k.low, k.high, log=k.log))
+    return point
 
 
 def _recover(optuna: Any, study: Any) -> int:
@@ -294,7 +302,8 @@ def _finish(optuna: Any, study: Any, folder: Path, config: TuneConfig, space: Se
     best_file = folder / "best.toml"
     _write_params(best_file, space.apply(base, best.params), best, config, rates)
     values = {n: float(best.user_attrs[n]) for n in config.objectives}
-    return TuneSummary(folder, len(complete), len(failed), ran, values, best_file, pareto_files, recovered)
+    choices = {k.name: str(best.params[k.name]) for k in space.knobs if isinstance(k, ChoiceKnob)}
+    return TuneSummary(folder, len(complete), len(failed), ran, values, best_file, pareto_files, recovered, choices)
 
 
 def _write_params(path: Path, params: SystemParams, trial: Any, config: TuneConfig,

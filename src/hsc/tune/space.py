@@ -8,7 +8,9 @@ together (k_M = k_A in teleoperation, = k_A2 near the object, = k_A1 far from it
 
 Every knob is checked against the documented valid range of each parameter it writes
 (docs/parameters.md, "Valid ranges"), so a search can only propose parameter sets the library
-accepts. A space can be read from a TOML file (:func:`load_space`).
+accepts. A :class:`ChoiceKnob` picks one of a list of words for a word-valued parameter, such as
+the autonomy level ``control.autonomy`` (hsc.control.autonomy; Optuna's categorical distribution).
+A space can be read from a TOML file (:func:`load_space`).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from hsc.errors import InvalidParameter
 from hsc.params import SystemParams, parameter_range
 
 MATCHED_GAINS = ("control.k_A", "control.k_A1", "control.k_A2", "control.k_M")
+AUTONOMY_PARAMETER = "control.autonomy"
 
 
 @dataclass(frozen=True)
@@ -60,10 +63,51 @@ class Knob:
 
 
 @dataclass(frozen=True)
+class ChoiceKnob:
+    """One searched category: its name in the search, the words it may take and the parameters it
+    sets (each a word-valued parameter that accepts every choice)."""
+
+    name: str
+    choices: tuple[str, ...]
+    targets: tuple[str, ...] = ()  # dotted parameter paths; () means (name,)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise InvalidParameter(f"a knob needs a name, got {self.name!r}")
+        object.__setattr__(self, "choices", tuple(self.choices))
+        if not self.choices or not all(isinstance(c, str) and c for c in self.choices):
+            raise InvalidParameter(f"knob {self.name}: choices must be a non-empty list of words, got "
+                                   f"{list(self.choices)!r}")
+        if len(set(self.choices)) != len(self.choices):
+            raise InvalidParameter(f"knob {self.name}: a choice is listed twice in {list(self.choices)}")
+        defaults = _flatten(SystemParams().to_dict())
+        for target in self.parameters:
+            if not isinstance(defaults.get(target), str):
+                raise InvalidParameter(f"knob {self.name}: {target} is not a word-valued parameter")
+            for choice in self.choices:
+                try:
+                    SystemParams().with_overrides({target: choice})
+                except InvalidParameter as exc:  # the parameter's own refusal, naming the knob
+                    raise InvalidParameter(f"knob {self.name}: {exc}") from None
+
+    @property
+    def parameters(self) -> tuple[str, ...]:
+        return self.targets or (self.name,)
+
+
+AnyKnob = Knob | ChoiceKnob
+
+
+def autonomy_knob(levels: Iterable[str]) -> ChoiceKnob:
+    """The knob over the autonomy level ``control.autonomy`` (``hsc tune --autonomy-levels``)."""
+    return ChoiceKnob(AUTONOMY_PARAMETER, tuple(levels))
+
+
+@dataclass(frozen=True)
 class SearchSpace:
     """The knobs of one search (names unique, no parameter written by two knobs)."""
 
-    knobs: tuple[Knob, ...]
+    knobs: tuple[AnyKnob, ...]
 
     def __post_init__(self) -> None:
         if not self.knobs:
@@ -76,19 +120,40 @@ class SearchSpace:
         if twice:
             raise InvalidParameter(f"parameters set by more than one knob: {', '.join(twice)}")
 
-    def overrides(self, values: Mapping[str, float]) -> dict[str, float]:
+    def with_knob(self, knob: AnyKnob) -> SearchSpace:
+        """This space and one knob more (checked like any space)."""
+        return SearchSpace((*self.knobs, knob))
+
+    def overrides(self, values: Mapping[str, float | str]) -> dict[str, float | str]:
         """The parameter overrides {dotted path: value} of one point {knob name: value}."""
         missing = [k.name for k in self.knobs if k.name not in values]
         if missing:
             raise InvalidParameter(f"no value for the knobs {', '.join(missing)}")
-        return {target: float(values[k.name]) for k in self.knobs for target in k.parameters}
+        out: dict[str, float | str] = {}
+        for k in self.knobs:
+            value = values[k.name]
+            if isinstance(k, ChoiceKnob):
+                if value not in k.choices:
+                    raise InvalidParameter(f"knob {k.name}: {value!r} is not one of {', '.join(k.choices)}")
+                out.update({target: str(value) for target in k.parameters})
+            else:
+                out.update({target: float(value) for target in k.parameters})
+        return out
 
-    def point_of(self, params: SystemParams) -> dict[str, float]:
-        """The knob values of ``params`` (each knob's first parameter), clipped into the knob's bounds."""
+    def point_of(self, params: SystemParams) -> dict[str, float | str]:
+        """The knob values of ``params`` (each knob's first parameter), clipped into the knob's bounds;
+        a choice knob takes the parameter's word, or its first choice when the word is not among them."""
         flat = _flatten(params.to_dict())
-        return {k.name: min(max(float(flat[k.parameters[0]]), k.low), k.high) for k in self.knobs}
+        point: dict[str, float | str] = {}
+        for k in self.knobs:
+            value = flat[k.parameters[0]]
+            if isinstance(k, ChoiceKnob):
+                point[k.name] = value if value in k.choices else k.choices[0]
+            else:
+                point[k.name] = min(max(float(value), k.low), k.high)
+        return point
 
-    def apply(self, base: SystemParams, values: Mapping[str, float]) -> SystemParams:
+    def apply(self, base: SystemParams, values: Mapping[str, float | str]) -> SystemParams:
         return base.with_overrides(self.overrides(values))
 
 
@@ -103,12 +168,13 @@ def _flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def default_space(free_gains: bool = False) -> SearchSpace:
+def default_space(free_gains: bool = False, autonomy_levels: Iterable[str] | None = None) -> SearchSpace:
     """The cost's barrier shapes and weights, B's gains and the operator channel's gain.
 
     Bounds: about a decade around the study set's values (docs/parameters.md), inside the valid
     ranges. ``free_gains`` searches k_A, k_A1, k_A2 and k_M separately (the passivity relations
-    of section III are then not kept).
+    of section III are then not kept). ``autonomy_levels`` adds the autonomy level as a choice
+    among them (:func:`autonomy_knob`).
     """
     knobs = [
         Knob("cost.joint_limits.rho", 0.01, 1.0, log=True),
@@ -126,7 +192,8 @@ def default_space(free_gains: bool = False) -> SearchSpace:
         knobs += [Knob(name, 0.5, 2.0, log=True) for name in MATCHED_GAINS]
     else:
         knobs.append(Knob("matched_gain", 0.5, 2.0, log=True, targets=MATCHED_GAINS))
-    return SearchSpace(tuple(knobs))
+    space = SearchSpace(tuple(knobs))
+    return space if autonomy_levels is None else space.with_knob(autonomy_knob(autonomy_levels))
 
 
 def load_space(path: str | Path) -> SearchSpace:
@@ -141,6 +208,12 @@ def load_space(path: str | Path) -> SearchSpace:
         low = 0.5
         high = 2.0
         targets = ["control.k_A", "control.k_A1", "control.k_A2", "control.k_M"]
+
+        [knobs.autonomy]
+        choices = ["pointing", "pointing+roll"]
+        targets = ["control.autonomy"]
+
+    A table with ``choices`` is a :class:`ChoiceKnob` (no ``low``, ``high`` or ``log``).
     """
     from hsc.toml_io import read_toml
 
@@ -148,17 +221,26 @@ def load_space(path: str | Path) -> SearchSpace:
     tables = data.get("knobs")
     if not isinstance(tables, Mapping) or not tables:
         raise InvalidParameter(f"{path}: a search space needs a [knobs] table with at least one knob")
-    knobs = []
+    knobs: list[AnyKnob] = []
     for name, table in tables.items():
         if not isinstance(table, Mapping):
             raise InvalidParameter(f"{path}: knobs.{name} must be a table")
-        unknown = set(table) - {"low", "high", "log", "targets"}
+        allowed = {"choices", "targets"} if "choices" in table else {"low", "high", "log", "targets"}
+        unknown = set(table) - allowed
         if unknown:
-            raise InvalidParameter(f"{path}: knobs.{name} has unknown keys {', '.join(sorted(unknown))}")
+            raise InvalidParameter(f"{path}: knobs.{name} has unknown keys {', '.join(sorted(unknown))}"
+                                   + (" (a knob with choices takes only choices and targets)" if "choices" in table
+                                      else ""))
         targets = table.get("targets", ())
         if not isinstance(targets, Iterable) or isinstance(targets, str) or \
                 not all(isinstance(t, str) for t in targets):
             raise InvalidParameter(f"{path}: knobs.{name}.targets must be a list of parameter names")
+        if "choices" in table:
+            choices = table["choices"]
+            if not isinstance(choices, list):
+                raise InvalidParameter(f"{path}: knobs.{name}.choices must be a list of words")
+            knobs.append(ChoiceKnob(str(name), tuple(choices), tuple(targets)))
+            continue
         log = table.get("log", False)
         if not isinstance(log, bool):
             raise InvalidParameter(f"{path}: knobs.{name}.log must be true or false")

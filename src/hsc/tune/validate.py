@@ -7,7 +7,8 @@ the eight conditions, both sets), the mean difference with a 95 % t interval and
 signed-rank test; per set, the study's own repeated-measures ANOVA (control x arm B) as
 ``hsc analyze`` reports it, so one sees whether the tuned set keeps the paper's effects.
 Success is compared as the number of successful trials (McNemar's exact test on the paired
-trials). Both studies run at the default loop rates, also after a search with coarser physics
+trials). Each study runs at its set's autonomy level (``control.autonomy``, a search's choice knob can
+change it; the report names both). Both studies run at the default loop rates, also after a search with coarser physics
 (``hsc tune --physics-hz``), so the result compares with any other study. Written to
 ``OUT/validation/report.md`` and ``report.json``.
 """
@@ -89,7 +90,8 @@ def validate(out_dir: str | Path, tuned: SystemParams, base: SystemParams, *, su
     from hsc.study.store import StudyStore
 
     folder = Path(out_dir) / "validation"
-    result: dict[str, Any] = {"subjects": subjects, "seed": seed, "trial_fn": trial_fn, "studies": {}}
+    result: dict[str, Any] = {"subjects": subjects, "seed": seed, "trial_fn": trial_fn, "studies": {},
+                              "autonomy": {"tuned": tuned.control.autonomy, "base": base.control.autonomy}}
     frames = {}
     for name, params in (("tuned", tuned), ("base", base)):
         run_study(folder / name, subjects, seed=seed, params=params, trial_fn=trial_fn, executor=executor,
@@ -108,6 +110,9 @@ def report_markdown(result: dict[str, Any]) -> str:
     lines = [f"# Tuned against base parameters: {result['subjects']} held-out subjects (seed {result['seed']}), "
              f"{comparison['trials']} paired trials", "",
              "| metric | base | tuned | tuned - base (95 % CI) | Wilcoxon p |", "|---|---|---|---|---|"]
+    levels = result.get("autonomy")
+    if levels:  # each study runs at its set's level (a tuned level comes from the search's autonomy knob)
+        lines[1:1] = ["", f"Autonomy level: base {levels['base']}, tuned {levels['tuned']}."]
     for metric, row in comparison["metrics"].items():
         lo, hi = row["ci95"]
         p = row["wilcoxon_p"]
