@@ -334,6 +334,10 @@ def test_hsc_tune_searches_the_autonomy_level_and_validates_at_it(tmp_path, bowl
     assert np.mean(shr) < np.mean(shr_base)  # the tuned level is 2 s faster in the double
     line = one_line_error(capsys, ["tune", str(tmp_path / "bad"), "--autonomy-levels", "pointing,upside"])
     assert "unknown autonomy level 'upside'; valid: none, pointing" in line
+    assert main(["tune", str(tmp_path / "t_only"), "--points", "1", "--subjects", "0", "--conditions", "THR",
+                 "--trial-fn", BOWL, "--executor", "serial", "--validate-subjects", "0", "--autonomy-levels",
+                 "none,pointing"]) == 0
+    assert "warning: the autonomy level acts only under shared control" in capsys.readouterr().err
 
 
 def _k_b2_space(tmp_path: Path) -> Path:

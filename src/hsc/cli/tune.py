@@ -57,6 +57,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hsc.conditions import Condition
     from hsc.sim.config import SimRates
     from hsc.study.pool import StudyInterrupted
     from hsc.tune import TuneConfig, autonomy_knob, default_space, load_space, run_tune
@@ -79,6 +80,9 @@ def run(args: argparse.Namespace) -> int:
         c.strip() for c in args.conditions.split(",") if c.strip()), population=args.population, seed=args.seed,
         timeout=args.timeout, mode=args.mode, weights=parse_weights(args.weights) if args.weights else
         dict(DEFAULT_WEIGHTS), sampler_seed=args.sampler_seed, trial_fn_override=args.trial_fn)
+    if args.autonomy_levels is not None and not any(Condition.parse(c).shared_control for c in config.conditions):
+        print("hsc tune: warning: the autonomy level acts only under shared control, and --conditions has no S "
+              "condition; the level cannot change a score", file=sys.stderr)
     # --physics-hz is the opt-in to coarse physics; the validation below runs at the default rates
     rates = None if args.physics_hz is None else SimRates(physics_hz=args.physics_hz, allow_coarse_physics=True)
     print(f"hsc tune: base parameters {label}; {len(space.knobs)} knobs, {len(config.subjects)} subjects x "
