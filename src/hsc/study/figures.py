@@ -165,7 +165,9 @@ def autonomy_figure(stats: dict[str, Any], frame: Any, folder: str | Path, stem:
     ax.set_ylabel(METRIC_LABELS["completion_time"])
     ax.set_ylim(bottom=0.0)
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(title="autonomy", fontsize=6, title_fontsize=6, loc="upper right", frameon=False)
+    # beside the axes: a timed-out trial's point sits at the timeout, at the top right of the data
+    ax.legend(title="autonomy", fontsize=6, title_fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0),
+              frameon=False)
     n = stats.get("n_subjects", "?")
     ax.set_title(f"Completion time per autonomy level (N = {n}; mean, bootstrap 95 % CI, subjects)", fontsize=7)
     written = save_figure(fig, Path(folder) / stem)
