@@ -262,3 +262,39 @@ def test_replaced_term_list_is_evaluated(system):
                                                    strict=True))
     e = sys2.cost.evaluate(ka, kb)
     assert list(e.terms) == ["joint_limits_a", "singularity_a", "joint_limits_b", "singularity_b"]
+
+
+def _assert_grad_a_at_is_evaluate(cost, arm_a, q_a, kin_b) -> None:
+    """ConstraintCost.grad_a_at (B's terms and forces skipped) == the full evaluation's dH/dq_a, bitwise."""
+    assert np.array_equal(cost.grad_a_at(q_a, kin_b), cost.evaluate(arm_a.kinematics(q_a), kin_b).grad_a)
+
+
+@pytest.mark.parametrize("self_collision, use_environment", [(True, True), (False, True), (False, False)])
+def test_grad_a_at_equals_the_full_evaluation(system, self_collision, use_environment):
+    """The controller's difference steps (grad_qA H at perturbed q_A, B fixed) take the A-only path."""
+    params = hsc.SystemParams(cost=hsc.CostParams(self_collision=hsc.SelfCollisionParams(enabled=self_collision),
+                                                  use_environment=use_environment))
+    sys2 = hsc.DualArmSystem(system.arm_a, system.arm_b, system.environment, params, layout=system.layout)
+    rng = np.random.default_rng(11)
+    for scale in (0.02, 0.2, 1.0):
+        for _ in range(10):
+            qa, qb = _random_near_named(sys2, rng, scale)
+            _assert_grad_a_at_is_evaluate(sys2.cost, sys2.arm_a, qa, sys2.arm_b.kinematics(qb))
+    qa, qb = sys2.configuration("pregrasp")  # A at the cube, close to B: every term of A matters
+    _assert_grad_a_at_is_evaluate(sys2.cost, sys2.arm_a, qa + 1e-5, sys2.arm_b.kinematics(qb))
+
+
+def test_grad_a_at_with_a_seven_dof_arm_and_a_user_term(seven_dof_system, system):
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        qa = seven_dof_system.arm_a.random_configuration(rng)
+        kb = seven_dof_system.arm_b.kinematics(seven_dof_system.arm_b.random_configuration(rng))
+        _assert_grad_a_at_is_evaluate(seven_dof_system.cost, seven_dof_system.arm_a, qa, kb)
+    from tests.extra_term import ToolSeparationCost  # a user term: grad_a_at is the full evaluation
+
+    extended = hsc.DualArmSystem(system.arm_a, system.arm_b, system.environment, system.params, system.layout,
+                                 terms=[*system.cost.term_list, ToolSeparationCost()])
+    qa, qb = _random_near_named(system, rng, 0.2)
+    kb = system.arm_b.kinematics(qb)
+    _assert_grad_a_at_is_evaluate(extended.cost, system.arm_a, qa, kb)
+    assert not np.array_equal(extended.cost.grad_a_at(qa, kb), system.cost.grad_a_at(qa, kb))

@@ -340,8 +340,7 @@ class SharedController:
 
     def _grad_a_at(self, q_a: np.ndarray, kin_b: ArmKinematics) -> np.ndarray:
         """grad_qA H at another configuration of A, B as observed this tick (the difference steps)."""
-        system = self.system
-        return system.cost.evaluate(system.arm_a.kinematics(q_a), kin_b).grad_a
+        return self.system.cost.grad_a_at(q_a, kin_b)
 
     def _channel_scaling(self, mode: Mode, a: OperatorCommand, q_a: np.ndarray, kin_b: ArmKinematics,
                          grad_a: np.ndarray) -> np.ndarray | None:
