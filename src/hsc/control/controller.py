@@ -28,7 +28,13 @@ from hsc.control.autonomy import autonomy_level
 from hsc.control.guard import all_finite, bounded_vector, check_feature, guard_outputs
 from hsc.control.guidance import guidance_force, saturated
 from hsc.control.interface_map import InterfaceMap, interface_map
-from hsc.control.limits import JointRateLimiter
+from hsc.control.limits import (
+    ACCELERATION_LIMITED,
+    JERK_LIMITED,
+    POSITION_BRAKED,
+    SPEED_SCALED,
+    JointRateLimiter,
+)
 from hsc.control.operator_arm import LOCKED_AXES, ModeSwitch, OperatorCommand, operator_arm_command
 from hsc.control.status import ControlStatus, Mode
 from hsc.control.stiffness import HESSIAN_STEP, channel_map, channel_scaling, rendered_stiffness, stiffness_bound
@@ -304,11 +310,11 @@ class SharedController:
         return np.zeros_like(qdot_a), np.zeros_like(qdot_b), flags_a | flags_b | _OUTPUT_GUARDED
 
     def _limit(self, arm: str, qdot: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, int]:
-        result = self.limiters[arm].step(qdot, q)
+        qdot, limited = self.limiters[arm].command(qdot, q)
         acc, jerk, speed, braked = _RATE_FLAGS[arm]
-        flags = ((acc if result.acceleration_limited else 0) | (jerk if result.jerk_limited else 0)
-                 | (speed if result.speed_scaled else 0) | (braked if result.position_braked else 0))
-        return result.qdot, flags
+        flags = ((acc if limited & ACCELERATION_LIMITED else 0) | (jerk if limited & JERK_LIMITED else 0)
+                 | (speed if limited & SPEED_SCALED else 0) | (braked if limited & POSITION_BRAKED else 0))
+        return qdot, flags
 
     def _descent_step_factor(self, a: OperatorCommand, q_a: np.ndarray, kin_b: ArmKinematics,
                              grad_a: np.ndarray) -> float:

@@ -60,6 +60,7 @@ from hsc.control._limits_kernel import (
     SPEED_SCALED,
     rate_limit_step,
 )
+from hsc.control.guard import all_finite
 from hsc.errors import InvalidConfiguration, InvalidParameter
 from hsc.validation import finite_vector, positive_number
 
@@ -138,24 +139,28 @@ class JointRateLimiter:
     def step(self, wanted: np.ndarray, q: np.ndarray | None = None) -> LimitResult:
         """The command for this tick, given the law's wanted joint velocity (n,) [rad/s] and, for the
         braking before the joint limits, the measured joint positions q (n,) [rad]."""
-        T = self.period
-        a_max, j_max = self.acceleration_max, self.jerk_max
+        qdot, flags = self.command(wanted, q)
+        return LimitResult(qdot, bool(flags & ACCELERATION_LIMITED), bool(flags & JERK_LIMITED),
+                           bool(flags & SPEED_SCALED), bool(flags & POSITION_BRAKED))
+
+    def command(self, wanted: np.ndarray, q: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+        """:meth:`step` as (qdot (n,) [rad/s], flags): the bits ACCELERATION_LIMITED, JERK_LIMITED,
+        SPEED_SCALED and POSITION_BRAKED of the :class:`LimitResult` fields (the controller's tick)."""
         w = np.asarray(wanted, dtype=float)
         if w.shape != (self.dof,):
             raise InvalidConfiguration(f"wanted joint velocity must be {self.dof} numbers, got shape {w.shape}")
-        if not np.all(np.isfinite(w)):
+        if not all_finite(w):
             w = np.zeros(self.dof)  # never propagate a NaN: brake toward rest
         use_q = q is not None and self.q_min is not None
         if use_q:
             qv = np.asarray(q, dtype=float)
-            if qv.shape != (self.dof,) or not np.all(np.isfinite(qv)):
+            if qv.shape != (self.dof,) or not all_finite(qv):
                 raise InvalidConfiguration(f"joint positions must be {self.dof} finite numbers, got {q!r}")
             lo, hi = self.q_min, self.q_max
         else:
             qv = lo = hi = self._no_range
         qdot, a, flags = rate_limit_step(np.ascontiguousarray(w), np.ascontiguousarray(qv), use_q, self.velocity,
-                                         self.acceleration, a_max, j_max, self.qdot_max, lo, hi, self._brake_delay,
-                                         T, LIMIT_MARGIN)
+                                         self.acceleration, self.acceleration_max, self.jerk_max, self.qdot_max,
+                                         lo, hi, self._brake_delay, self.period, LIMIT_MARGIN)
         self.velocity, self.acceleration = qdot, a
-        return LimitResult(qdot.copy(), bool(flags & ACCELERATION_LIMITED), bool(flags & JERK_LIMITED),
-                           bool(flags & SPEED_SCALED), bool(flags & POSITION_BRAKED))
+        return qdot.copy(), flags
