@@ -103,6 +103,26 @@ def test_kinematics_rejects_bad_q(system: hsc.DualArmSystem) -> None:
         arm.kinematics(np.array([0, 0, np.inf, 0, 0, 0]))
 
 
+def test_kinematics_many_equals_the_snapshots(system: hsc.DualArmSystem, seven_dof_system: hsc.DualArmSystem) -> None:
+    """Arm.kinematics_many (the stiffness bound's difference steps): every row bitwise the snapshot's,
+    for more rows than its pose buffer first holds, then fewer (the buffer is reused)."""
+    rng = np.random.default_rng(2)
+    for arm in (system.arm_a, system.arm_b, seven_dof_system.arm_a):
+        for m in (9, 1, 3):
+            Q = np.array([arm.random_configuration(rng) for _ in range(m)])
+            stacked = arm.kinematics_many(Q)
+            for k in range(m):
+                kin = arm.kinematics(Q[k])
+                for got, want in zip(stacked, (kin.q, kin.J_tool, kin.dJ_tool_dq, kin.sphere_centres,
+                                               kin.sphere_jacobians), strict=True):
+                    assert got.shape[1:] == want.shape and np.array_equal(got[k], want)
+    arm = system.arm_a
+    with pytest.raises(hsc.InvalidConfiguration, match="shape"):
+        arm.kinematics_many(np.zeros((2, 5)))
+    with pytest.raises(hsc.InvalidConfiguration, match="non-finite"):
+        arm.kinematics_many(np.array([np.zeros(6), [0, 0, np.nan, 0, 0, 0]]))
+
+
 def _write(tmp_path: Path, text: str) -> Path:
     path = tmp_path / "robot.urdf"
     path.write_text(text)

@@ -265,8 +265,13 @@ def test_replaced_term_list_is_evaluated(system):
 
 
 def _assert_grad_a_at_is_evaluate(cost, arm_a, q_a, kin_b) -> None:
-    """ConstraintCost.grad_a_at (B's terms and forces skipped) == the full evaluation's dH/dq_a, bitwise."""
-    assert np.array_equal(cost.grad_a_at(q_a, kin_b), cost.evaluate(arm_a.kinematics(q_a), kin_b).grad_a)
+    """ConstraintCost.grad_a_at (B's terms and forces skipped) == the full evaluation's dH/dq_a, bitwise,
+    alone and as one row of grad_a_at_many between two other configurations."""
+    want = cost.evaluate(arm_a.kinematics(q_a), kin_b).grad_a
+    assert np.array_equal(cost.grad_a_at(q_a, kin_b), want)
+    rows = cost.grad_a_at_many(np.array([q_a + 0.1, q_a, q_a - 0.1]), kin_b)
+    assert rows.shape == (3, arm_a.dof) and np.array_equal(rows[1], want)
+    assert np.array_equal(rows[0], cost.evaluate(arm_a.kinematics(q_a + 0.1), kin_b).grad_a)
 
 
 @pytest.mark.parametrize("self_collision, use_environment", [(True, True), (False, True), (False, False)])

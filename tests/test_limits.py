@@ -9,7 +9,7 @@ import pytest
 import hsc
 from hsc.control.limits import JointRateLimiter
 from hsc.control.status import ControlStatus, Mode
-from hsc.control.stiffness import channel_scaling
+from hsc.control.stiffness import HESSIAN_STEP, channel_scaling, rendered_stiffness
 from hsc.devices.master_dynamics import MasterDevice
 from hsc.errors import InvalidParameter
 from hsc.trial import STUDY_PARAMS
@@ -448,3 +448,33 @@ def test_compiled_step_equals_the_numpy_form_bit_for_bit(with_range):
     assert any(f[0] for f in flags_seen) and any(f[1] for f in flags_seen)
     if with_range:
         assert any(f[3] for f in flags_seen)
+
+
+def test_rendered_stiffness_batch_equals_column_by_column(study_system):
+    """rendered_stiffness takes all its difference steps in one grads_at call (the compiled batch of
+    ConstraintCost.grad_a_at_many): K equals, bitwise, one grad_a_at per column of G (the former loop),
+    a zero column of G included (no step, a zero Hessian column)."""
+    cost, arm_a, arm_b = study_system.cost, study_system.arm_a, study_system.arm_b
+    kin_b = arm_b.kinematics(Q_B)
+    grad0 = cost.evaluate(arm_a.kinematics(Q_A), kin_b).grad_a
+    G = np.random.default_rng(8).normal(0.0, 3.0, (6, 6))
+    G[:, 4] = 0.0
+    HG = np.zeros_like(G)
+    for i in range(6):
+        g = G[:, i]
+        norm = float(np.sqrt(g @ g))
+        if norm < 1e-12:
+            continue
+        h = HESSIAN_STEP / norm
+        HG[:, i] = (cost.grad_a_at(Q_A + h * g, kin_b) - grad0) / h
+    K = 0.7 * (G.T @ HG)
+    want = 0.5 * (K + K.T)
+    calls = []
+
+    def grads_at(Q):
+        calls.append(Q.shape)
+        return cost.grad_a_at_many(Q, kin_b)
+
+    got = rendered_stiffness(G, grads_at, grad0, Q_A, 0.7)
+    assert calls == [(5, 6)] and np.array_equal(got, want)
+    assert np.abs(want).max() > 1.0  # H curves along these directions: the comparison means something

@@ -59,3 +59,18 @@ def tool_and_spheres(J_spatial, hessian_raw, p, tool_cols, joint_poses, sphere_j
             SJ[s, 1, j] = J_spatial[1, j] + wz * cx - wx * cz
             SJ[s, 2, j] = J_spatial[2, j] + wx * cy - wy * cx
     return J_tool, dJ, centres, SJ
+
+
+@_jit
+def tool_and_spheres_many(J_spatial, hessian_raw, p, tool_cols, joint_poses, sphere_joint, sphere_local,
+                          sphere_cols):
+    """:func:`tool_and_spheres` for m configurations, inputs and outputs stacked along a first axis."""
+    m, n = J_spatial.shape[0], J_spatial.shape[2]
+    S = sphere_local.shape[0]
+    J_tool, dJ = np.empty((m, 6, n)), np.empty((m, n, 6, n))
+    centres, SJ = np.empty((m, S, 3)), np.empty((m, S, 3, n))
+    for k in range(m):
+        J_tool[k], dJ[k], centres[k], SJ[k] = tool_and_spheres(J_spatial[k], hessian_raw[k], p[k], tool_cols,
+                                                               joint_poses[k], sphere_joint, sphere_local,
+                                                               sphere_cols)
+    return J_tool, dJ, centres, SJ

@@ -310,3 +310,16 @@ def constraint_cost(snap_a, snap_b, data_a, data_b, obstacles, plan, shapes, a_o
     if a_only:
         total = np.nan
     return total, grad_a, grad_b, values, margins, violated
+
+
+@_jit
+def grad_a_many(snaps_a, snap_b, data_a, data_b, obstacles, plan, shapes):
+    """dH/dq_a (m, n_a) of :func:`constraint_cost` with ``a_only`` at m snapshots of arm A, stacked
+    (q, J_tool, dJ_tool_dq, sphere_centres, sphere_jacobians along a first axis), B's fixed."""
+    Q, J, dJ, C, SJ = snaps_a
+    m, n = Q.shape
+    out = np.empty((m, n))
+    for k in range(m):
+        out[k] = constraint_cost((Q[k], J[k], dJ[k], C[k], SJ[k]), snap_b, data_a, data_b, obstacles, plan, shapes,
+                                 True)[1]
+    return out

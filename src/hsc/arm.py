@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from hsc import _arm_kernels
-from hsc.errors import ModelError
+from hsc.errors import InvalidConfiguration, ModelError
 from hsc.extras import install_hint, missing_modules
 from hsc.sphere_fit import LinkCoverage, coverage
 from hsc.spheres import SphereModel, spheres_from_urdf
@@ -188,6 +188,7 @@ class Arm:
         self._sphere_cols = np.array([model.idx_vs[j] + model.nvs[j] if j > 0 else 0 for j in joints])
         self._moving_joint_ids = [int(j) for j in np.unique(self.sphere_joint) if j > 0]
         self._joint_poses = np.tile(np.eye(4), (model.njoints, 1, 1))  # reused buffer
+        self._pose_rows = np.tile(np.eye(4), (6, model.njoints, 1, 1))  # the same for kinematics_many (grown)
         self._tool_cols = int(model.idx_vs[self._tool_joint] + model.nvs[self._tool_joint])
 
     # --- validation ------------------------------------------------------------------------
@@ -202,6 +203,39 @@ class Arm:
         """One Pinocchio pass: tool pose, tool Jacobian and its q-derivative, sphere centres and
         Jacobians, all in the world frame."""
         q = self.check_q(q)  # a new array: the snapshot owns it
+        poses = self._joint_poses
+        J_spatial, hessian, T_world_tool = self._pinocchio_pass(q, poses)
+        J_tool, dJ_tool_dq, centres, sphere_J = _arm_kernels.tool_and_spheres(
+            J_spatial, hessian, T_world_tool[:3, 3], self._tool_cols, poses, self.sphere_joint, self.sphere_local,
+            self._sphere_cols)
+        return ArmKinematics(q, T_world_tool, J_tool, dJ_tool_dq, centres, sphere_J, self.sphere_radii)
+
+    def kinematics_many(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The arrays of :meth:`kinematics` at every row of ``Q`` (m, n), stacked: (q (m, n), J_tool
+        (m, 6, n), dJ_tool_dq (m, n, 6, n), sphere_centres (m, S, 3), sphere_jacobians (m, S, 3, n)),
+        each row equal to that configuration's snapshot to the last bit. One Pinocchio pass per row,
+        then one compiled call for all rows (the controller's difference steps, hsc.control.stiffness)."""
+        Q = np.array(Q, dtype=float)  # a new array: the result owns it
+        if Q.ndim != 2 or Q.shape[1] != self.dof:
+            raise InvalidConfiguration(f"configurations of arm {self.name!r} must be an (m, {self.dof}) array, "
+                                       f"got shape {Q.shape}")
+        m, n = Q.shape
+        if not math.isfinite(sum(Q.ravel().tolist())):  # a sum is finite only if every entry is
+            for row in Q:
+                self.check_q(row)  # the offending row's message (or an overflowing sum: fine)
+        if self._pose_rows.shape[0] < m:
+            self._pose_rows = np.tile(np.eye(4), (m, self.model.njoints, 1, 1))
+        poses = self._pose_rows[:m]
+        J_spatial, hessians, tool_points = np.empty((m, 6, n)), np.empty((m, n * n * 6)), np.empty((m, 3))
+        for k in range(m):
+            J_spatial[k], hessians[k], T_world_tool = self._pinocchio_pass(Q[k], poses[k])
+            tool_points[k] = T_world_tool[:3, 3]
+        return (Q, *_arm_kernels.tool_and_spheres_many(J_spatial, hessians, tool_points, self._tool_cols, poses,
+                                                        self.sphere_joint, self.sphere_local, self._sphere_cols))
+
+    def _pinocchio_pass(self, q: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pinocchio at a checked q: (J_spatial (6, n) WORLD convention, the tool joint's raw kinematic
+        Hessian buffer (n * n * 6,), T_world_tool (4, 4)); the moving joints' world poses into ``poses``."""
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
         pin.computeJointKinematicHessians(model, data, q)
@@ -213,13 +247,9 @@ class Arm:
         # order: d J_spatial[row, col] / dq_k (checked against finite differences by the tests).
         hessian = pin.getJointKinematicHessian(model, data, self._tool_joint, pin.WORLD)
         oMi = data.oMi.tolist()  # one conversion: indexing the std::vector per joint costs more
-        poses = self._joint_poses
         for j in self._moving_joint_ids:
             poses[j] = oMi[j].homogeneous
-        J_tool, dJ_tool_dq, centres, sphere_J = _arm_kernels.tool_and_spheres(
-            J_spatial, np.ascontiguousarray(hessian).ravel(), T_world_tool[:3, 3], self._tool_cols,
-            poses, self.sphere_joint, self.sphere_local, self._sphere_cols)
-        return ArmKinematics(q, T_world_tool, J_tool, dJ_tool_dq, centres, sphere_J, self.sphere_radii)
+        return J_spatial, np.ascontiguousarray(hessian).ravel(), T_world_tool
 
     def frame_pose(self, q: np.ndarray, frame: str) -> np.ndarray:
         """T_world_frame (4x4) of any frame of the arm."""

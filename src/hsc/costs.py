@@ -418,20 +418,30 @@ class ConstraintCost:
 
     def grad_a_at(self, q_a: np.ndarray, kin_b: ArmKinematics) -> np.ndarray:
         """dH/dq_a (n_a,) at another configuration ``q_a`` of arm A, arm B at its snapshot ``kin_b``
-        (the controller's difference steps of grad_qA H): ``evaluate(arm_a.kinematics(q_a), kin_b).grad_a``
-        to the last bit, without what does not depend on q_a (B's own terms, B's forces of h_C, the
-        per-term results). With user terms in the list, it is that evaluation."""
-        kin_a = self.arm_a.kinematics(q_a)
-        if self._others:
-            return self.evaluate(kin_a, kin_b).grad_a
-        return self._fused(kin_a, kin_b, True)[1]
+        (the controller's difference steps of grad_qA H): :meth:`grad_a_at_many` of one row."""
+        return self.grad_a_at_many(np.reshape(q_a, (1, -1)), kin_b)[0]
 
-    def _fused(self, kin_a: ArmKinematics, kin_b: ArmKinematics, a_only: bool = False) -> tuple:
+    def grad_a_at_many(self, Q_a: np.ndarray, kin_b: ArmKinematics) -> np.ndarray:
+        """dH/dq_a (m, n_a) at each row of ``Q_a`` (m, n_a), arm B at its snapshot ``kin_b``: row k is
+        ``evaluate(arm_a.kinematics(Q_a[k]), kin_b).grad_a`` to the last bit, without what does not
+        depend on q_a (B's own terms, B's forces of h_C, the per-term results) and in two compiled
+        calls for all rows (Arm.kinematics_many, then the cost). With user terms in the list, it is
+        that evaluation row by row."""
+        if self._others:
+            rows = [self.evaluate(self.arm_a.kinematics(q), kin_b).grad_a for q in np.asarray(Q_a, dtype=float)]
+            return np.array(rows).reshape(len(rows), self.arm_a.dof)
+        plan = self._plan
+        return _cost_kernels.grad_a_many(
+            self.arm_a.kinematics_many(Q_a),
+            (kin_b.q, kin_b.J_tool, kin_b.dJ_tool_dq, kin_b.sphere_centres, kin_b.sphere_jacobians),
+            plan.data[0], plan.data[1], plan.obstacles, plan.plan, plan.shapes)
+
+    def _fused(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> tuple:
         plan = self._plan
         return _cost_kernels.constraint_cost(
             (kin_a.q, kin_a.J_tool, kin_a.dJ_tool_dq, kin_a.sphere_centres, kin_a.sphere_jacobians),
             (kin_b.q, kin_b.J_tool, kin_b.dJ_tool_dq, kin_b.sphere_centres, kin_b.sphere_jacobians),
-            plan.data[0], plan.data[1], plan.obstacles, plan.plan, plan.shapes, a_only)
+            plan.data[0], plan.data[1], plan.obstacles, plan.plan, plan.shapes)
 
     def _checked(self, term: CostTerm, kin_a: ArmKinematics, kin_b: ArmKinematics) -> TermValue:
         """A term's result with its shapes and finiteness checked (a clear error, never a NaN H)."""

@@ -353,7 +353,7 @@ class SharedController:
         """S of hsc.control.stiffness for this tick, or None when no direction exceeds the bound."""
         too_close = bool(a.status.value & _A_TARGET_TOO_CLOSE)
         G, k = channel_map(mode, a, self.params, self.R_world_master, too_close)
-        K = rendered_stiffness(G, lambda q: self._grad_a_at(q, kin_b), grad_a, np.asarray(q_a, dtype=float),
-                               self.params.k_M / k)
+        K = rendered_stiffness(G, lambda Q: self.system.cost.grad_a_at_many(Q, kin_b), grad_a,
+                               np.asarray(q_a, dtype=float), self.params.k_M / k)
         S, limited = channel_scaling(K, self._stiffness_bound)
         return S if limited else None

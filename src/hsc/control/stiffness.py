@@ -37,6 +37,8 @@ the change of G itself with q_A (geometric stiffness) is left out: along the tri
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from hsc.control.kinematic_utils import twist_rotation
@@ -61,21 +63,29 @@ def channel_map(mode: Mode, command: OperatorCommand, params: ControlParams,
     return k * (A @ (S_TRANSLATION @ T)), k
 
 
-def rendered_stiffness(G: np.ndarray, grad_at: object, grad0: np.ndarray, q_a: np.ndarray,
-                       gain_ratio: float) -> np.ndarray:
+def rendered_stiffness(G: np.ndarray, grads_at: Callable[[np.ndarray], np.ndarray], grad0: np.ndarray,
+                       q_a: np.ndarray, gain_ratio: float) -> np.ndarray:
     """K (6, 6), symmetric part of (k_M / k) G^T Hess G, Hess by one-sided differences along G's columns.
 
-    ``grad_at(q_a)`` returns grad_qA H at another configuration (arm B fixed); ``grad0`` at q_a.
+    ``grads_at(Q)`` returns grad_qA H (m, n_a) at the configurations Q (m, n_a) (arm B fixed; all the
+    steps in one call); ``grad0`` at q_a. A column of G below 1e-12 gets no step (its Hessian column is 0).
     """
     n_master = G.shape[1]
-    HG = np.zeros_like(G)
+    used, steps, rows = [], [], []
     for i in range(n_master):
         g = G[:, i]
         norm = float(np.sqrt(g @ g))
         if norm < 1e-12:
             continue
         h = HESSIAN_STEP / norm
-        HG[:, i] = (grad_at(q_a + h * g) - grad0) / h  # type: ignore[operator]
+        used.append(i)
+        steps.append(h)
+        rows.append(q_a + h * g)
+    HG = np.zeros_like(G)
+    if used:
+        grads = grads_at(np.array(rows))
+        for k, (i, h) in enumerate(zip(used, steps, strict=True)):
+            HG[:, i] = (grads[k] - grad0) / h
     K = gain_ratio * (G.T @ HG)
     return 0.5 * (K + K.T)
 
