@@ -118,3 +118,31 @@ def test_bad_inputs() -> None:
     with pytest.raises(hsc.InvalidParameter, match="rotation matrix"):
         SimulatedOperator(sample_subject(0, 0), "T", R_world_master=2.0 * np.eye(3))
     assert math.isfinite(SimulatedOperator(sample_subject(0, 0), "T").comfort_radius)
+
+
+def test_hold_device_with_the_seams_cue_and_locks_equals_a_replaced_command() -> None:
+    """hold_device(..., master_force=, locked_axes=) (what SimulatedMaster passes: the wrench and locks
+    its seam was given) renders exactly what a Command carrying that cue and those locks renders."""
+    cue = np.array([1.5, -0.5, 0.25, 0.02, 0.0, -0.01])
+    locks = np.array([False, False, False, True, True, False])
+    runs = []
+    for override in (False, True):
+        operator, command, device = still_operator("S", depth_bias=0.0)
+        for k in range(operator.delay_ticks + operator.plan_every):
+            operator.perceive(0.01 * k, tcp_down(CUBE + [0.0, -0.05, 0.1]), cube_pose(), 0.085)
+            operator.plan(command, device)
+        helds = []
+        for t in (1.0, 2.0):  # the second period is past the cue's fade-in
+            if override:
+                helds.append(operator.hold_device(device, command, t, 10, 1e-3, master_force=cue, locked_axes=locks))
+            else:
+                replaced = dataclasses.replace(command, master_force=cue, locked_axes=locks)
+                helds.append(operator.hold_device(device, replaced, t, 10, 1e-3))
+        runs.append((helds, device.position.copy(), device.locked_axes.copy()))
+    (plain, p_plain, l_plain), (seam, p_seam, l_seam) = runs
+    assert np.abs(plain[1].f_m_mean).max() > 0.1 and np.array_equal(l_plain, locks)
+    for a, b in zip(plain, seam, strict=True):
+        np.testing.assert_array_equal(a.f_m_mean, b.f_m_mean)
+        np.testing.assert_array_equal(a.f_h_mean, b.f_h_mean)
+    np.testing.assert_array_equal(p_plain, p_seam)
+    np.testing.assert_array_equal(l_plain, l_seam)

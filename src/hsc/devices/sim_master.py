@@ -15,7 +15,6 @@ clock in a real-time run), when :meth:`advance` produced them.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -106,8 +105,7 @@ class SimulatedMaster:
             op.plan(command, device)
             # the participant's device period (locks, fade-in after a clutch, hand, eq 2) renders the
             # wrench and locks this seam was given, not the controller's raw cue
-            held_command = dataclasses.replace(command, master_force=self._wrench, locked_axes=self._locks)
-            held = op.hold_device(device, held_command, t, ticks, dt)
+            held = op.hold_device(device, command, t, ticks, dt, master_force=self._wrench, locked_axes=self._locks)
             self.last_drive = held
             mean = held.f_m_mean
         else:

@@ -298,14 +298,18 @@ class SimulatedOperator:
             self.hand.command(u_handle)
 
     # ----------------------------------------------------------------- the hand (master rate)
-    def hold_device(self, device: MasterDevice, command: Command, t: float, ticks: int, dt: float) -> HandDrive:
+    def hold_device(self, device: MasterDevice, command: Command, t: float, ticks: int, dt: float, *,
+                    master_force: np.ndarray | None = None, locked_axes: np.ndarray | None = None) -> HandDrive:
         """The control period after :meth:`plan`, on the device: the command's axis locks (none
         while clutched), then ``ticks`` device steps of ``dt`` [s] from time t [s] with the hand
         (:meth:`Hand.drive`) and the cue, which is off while clutched, fades in over
         ``force_fade_in`` after each release (and at the start) and passes through the energy tank
         (:attr:`tank`); the rendered cue is then felt (:meth:`feel`). The result carries the tank's
-        state at the end of the period (:class:`HandDrive`)."""
-        wanted = _NO_LOCKS if self.clutched else command.locked_axes
+        state at the end of the period (:class:`HandDrive`). ``master_force`` and ``locked_axes``
+        replace the command's cue and locks (what a device seam was given, hsc.devices.sim_master)."""
+        cue = command.master_force if master_force is None else master_force
+        locks = command.locked_axes if locked_axes is None else locked_axes
+        wanted = _NO_LOCKS if self.clutched else locks
         if not device.locks_are(wanted):
             if np.any(wanted):
                 device.lock_axes(wanted)
@@ -316,7 +320,7 @@ class SimulatedOperator:
         elif self._coupled_since == math.inf:
             self._coupled_since = float(t)
         self.tank.start_period()
-        held = self.hand.drive(device, command.master_force, ticks, dt, t0=t, fade_from=self._coupled_since,
+        held = self.hand.drive(device, cue, ticks, dt, t0=t, fade_from=self._coupled_since,
                                fade_time=self.force_fade_in, tank=self.tank)
         self.feel(held.f_m_mean)
         return held
