@@ -418,8 +418,13 @@ class ConstraintCost:
 
     def grad_a_at(self, q_a: np.ndarray, kin_b: ArmKinematics) -> np.ndarray:
         """dH/dq_a (n_a,) at another configuration ``q_a`` of arm A, arm B at its snapshot ``kin_b``
-        (the controller's difference steps of grad_qA H): :meth:`grad_a_at_many` of one row."""
-        return self.grad_a_at_many(np.reshape(q_a, (1, -1)), kin_b)[0]
+        (the controller's difference steps of grad_qA H): ``evaluate(arm_a.kinematics(q_a), kin_b).grad_a``
+        to the last bit, without what does not depend on q_a (B's own terms, B's forces of h_C, the
+        per-term results). One row of :meth:`grad_a_at_many`, without its stacking (cheaper for one)."""
+        kin_a = self.arm_a.kinematics(q_a)
+        if self._others:
+            return self.evaluate(kin_a, kin_b).grad_a
+        return self._fused(kin_a, kin_b, True)[1]
 
     def grad_a_at_many(self, Q_a: np.ndarray, kin_b: ArmKinematics) -> np.ndarray:
         """dH/dq_a (m, n_a) at each row of ``Q_a`` (m, n_a), arm B at its snapshot ``kin_b``: row k is
@@ -436,12 +441,16 @@ class ConstraintCost:
             (kin_b.q, kin_b.J_tool, kin_b.dJ_tool_dq, kin_b.sphere_centres, kin_b.sphere_jacobians),
             plan.data[0], plan.data[1], plan.obstacles, plan.plan, plan.shapes)
 
-    def _fused(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> tuple:
+    def _fused(self, kin_a: ArmKinematics, kin_b: ArmKinematics, a_only: bool = False) -> tuple:
         plan = self._plan
-        return _cost_kernels.constraint_cost(
-            (kin_a.q, kin_a.J_tool, kin_a.dJ_tool_dq, kin_a.sphere_centres, kin_a.sphere_jacobians),
-            (kin_b.q, kin_b.J_tool, kin_b.dJ_tool_dq, kin_b.sphere_centres, kin_b.sphere_jacobians),
-            plan.data[0], plan.data[1], plan.obstacles, plan.plan, plan.shapes)
+        snap_a = (kin_a.q, kin_a.J_tool, kin_a.dJ_tool_dq, kin_a.sphere_centres, kin_a.sphere_jacobians)
+        snap_b = (kin_b.q, kin_b.J_tool, kin_b.dJ_tool_dq, kin_b.sphere_centres, kin_b.sphere_jacobians)
+        if a_only:
+            return _cost_kernels.constraint_cost(snap_a, snap_b, plan.data[0], plan.data[1], plan.obstacles,
+                                                 plan.plan, plan.shapes, True)
+        # a_only left out: the kernel is compiled with it constant (its default), not as a runtime flag
+        return _cost_kernels.constraint_cost(snap_a, snap_b, plan.data[0], plan.data[1], plan.obstacles, plan.plan,
+                                             plan.shapes)
 
     def _checked(self, term: CostTerm, kin_a: ArmKinematics, kin_b: ArmKinematics) -> TermValue:
         """A term's result with its shapes and finiteness checked (a clear error, never a NaN H)."""
