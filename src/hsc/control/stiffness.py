@@ -37,6 +37,7 @@ the change of G itself with q_A (geometric stiffness) is left out: along the tri
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -70,22 +71,18 @@ def rendered_stiffness(G: np.ndarray, grads_at: Callable[[np.ndarray], np.ndarra
     ``grads_at(Q)`` returns grad_qA H (m, n_a) at the configurations Q (m, n_a) (arm B fixed; all the
     steps in one call); ``grad0`` at q_a. A column of G below 1e-12 gets no step (its Hessian column is 0).
     """
-    n_master = G.shape[1]
-    used, steps, rows = [], [], []
-    for i in range(n_master):
+    used, steps = [], []
+    for i in range(G.shape[1]):
         g = G[:, i]
-        norm = float(np.sqrt(g @ g))
-        if norm < 1e-12:
-            continue
-        h = HESSIAN_STEP / norm
-        used.append(i)
-        steps.append(h)
-        rows.append(q_a + h * g)
+        norm = math.sqrt(float(g @ g))
+        if not norm < 1e-12:  # a NaN column is stepped (and refused by the configuration check)
+            used.append(i)
+            steps.append(HESSIAN_STEP / norm)
     HG = np.zeros_like(G)
     if used:
-        grads = grads_at(np.array(rows))
-        for k, (i, h) in enumerate(zip(used, steps, strict=True)):
-            HG[:, i] = (grads[k] - grad0) / h
+        h = np.array(steps)[:, None]  # (m, 1): the rows below are q_a + h_i g_i and (grad_i - grad0) / h_i
+        grads = grads_at(q_a + h * G[:, used].T)
+        HG[:, used] = ((grads - grad0) / h).T
     K = gain_ratio * (G.T @ HG)
     return 0.5 * (K + K.T)
 
