@@ -237,7 +237,7 @@ class Arm:
         """Pinocchio at a checked q: (J_spatial (6, n) WORLD convention, the tool joint's raw kinematic
         Hessian buffer (n * n * 6,), T_world_tool (4, 4)); the moving joints' world poses into ``poses``."""
         model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
+        # with q, this runs computeJointJacobians first (forward kinematics, the spatial Jacobian data.J)
         pin.computeJointKinematicHessians(model, data, q)
         pin.updateFramePlacement(model, data, self._tool_id)
         # (6, n) WORLD convention: [v at world origin; w]; the binding hands a 1-dof arm's back as (6,)
