@@ -230,8 +230,10 @@ class Arm:
         for k in range(m):
             J_spatial[k], hessians[k], T_world_tool = self._pinocchio_pass(Q[k], poses[k])
             tool_points[k] = T_world_tool[:3, 3]
-        return (Q, *_arm_kernels.tool_and_spheres_many(J_spatial, hessians, tool_points, self._tool_cols, poses,
-                                                        self.sphere_joint, self.sphere_local, self._sphere_cols))
+        J_tool, dJ_tool_dq, centres, sphere_J = _arm_kernels.tool_and_spheres_many(
+            J_spatial, hessians, tool_points, self._tool_cols, poses, self.sphere_joint, self.sphere_local,
+            self._sphere_cols)
+        return Q, J_tool, dJ_tool_dq, centres, sphere_J
 
     def _pinocchio_pass(self, q: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pinocchio at a checked q: (J_spatial (6, n) WORLD convention, the tool joint's raw kinematic
