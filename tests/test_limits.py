@@ -478,3 +478,29 @@ def test_rendered_stiffness_batch_equals_column_by_column(study_system):
     got = rendered_stiffness(G, grads_at, grad0, Q_A, 0.7)
     assert calls == [(5, 6)] and np.array_equal(got, want)
     assert np.abs(want).max() > 1.0  # H curves along these directions: the comparison means something
+
+
+def test_the_controller_status_carries_each_limiters_flags(study_system):
+    """SharedController maps each arm's limiter flags (JointRateLimiter.command) onto its own status
+    bits, arm by arm and flag by flag: the same as a limiter of the same parameters stepped beside it."""
+    controller = hsc.SharedController(study_system, hsc.Condition.parse("THR"))
+    twin = {name: JointRateLimiter(lim.acceleration_max, lim.jerk_max, lim.qdot_max, lim.period, lim.q_min, lim.q_max)
+            for name, lim in controller.limiters.items()}
+    bits = {"a": (ControlStatus.A_ACCELERATION_LIMITED, ControlStatus.A_JERK_LIMITED,
+                  ControlStatus.A_VELOCITY_SCALED, ControlStatus.A_POSITION_BRAKED),
+            "b": (ControlStatus.B_ACCELERATION_LIMITED, ControlStatus.B_JERK_LIMITED,
+                  ControlStatus.B_VELOCITY_SCALED, ControlStatus.B_POSITION_BRAKED)}
+    seen = set()
+    push, back = np.array([0.2, -0.1, 0.1, 0.3, 0.0, -0.2]), np.array([-0.2, 0.1, 0.0, 0.0, 0.3, 0.0])
+    twists = [push] * 8 + [np.zeros(6)] * 4 + [back] * 6
+    for u_m in twists:
+        cmd = controller.step(hsc.Observation(Q_A, Q_B, CUBE, BOX), u_m)
+        for name, wanted, q, sent in (("a", cmd.qdot_a_law, Q_A, cmd.qdot_a), ("b", cmd.qdot_b_law, Q_B, cmd.qdot_b)):
+            result = twin[name].step(wanted, q)
+            np.testing.assert_array_equal(sent, result.qdot)
+            flags = (result.acceleration_limited, result.jerk_limited, result.speed_scaled, result.position_braked)
+            for bit, flag in zip(bits[name], flags, strict=True):
+                assert (bit in cmd.status) == flag, (name, bit)
+                if flag:
+                    seen.add(bit)
+    assert {ControlStatus.A_ACCELERATION_LIMITED, ControlStatus.A_JERK_LIMITED} <= seen
