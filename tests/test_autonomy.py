@@ -360,3 +360,47 @@ def test_a_trial_at_each_level_grasps_with_finite_commands() -> None:
         result = run_trial("SHR", 0, 0, system=system, timeout=40.0)
         assert result.metrics["success"], (level, result.metrics["reason"])
         assert np.all(np.isfinite(result.series["qdot_a_cmd"])) and np.all(np.isfinite(result.series["f_m"]))
+
+
+@pytest.mark.parametrize("level", list(AUTONOMY_LEVELS))
+def test_inequality_20_holds_in_closed_loop_at_each_level(level: str) -> None:
+    """Eq 20 (storage of eq 18) on the closed loop at every level: the real controller and the
+    simulated master at 1 kHz, the arms as integrators, the level's locks on the device, a held
+    handle pushed by a random smooth wrench; the autonomous tasks start at steady state (the cube on
+    A's approach axis at d = d_a, its faces on the fingers)."""
+    from hsc.devices.master_dynamics import MasterDevice
+    from hsc.passivity import PassivityMonitor
+    from tests.test_closed_loop_passivity import DT, HELD, SCALED, human_force, start_state
+    from tests.test_closed_loop_passivity import UNSATURATED as CAPS
+
+    system = systems_at(level, approach_distance=0.15)
+    rng = np.random.default_rng(71)
+    checked, worst = 0, 0.0
+    for _ in range(8):
+        q_a, q_b, cube, target_b, _condition = start_state(system, Mode.NEAR, rng)
+        R_o = system.arm_a.tool_pose(q_a)[:3, :3]
+        controller = hsc.SharedController(system, hsc.Condition.parse("SHR"), device=CAPS)
+        device = MasterDevice(CAPS, HELD)
+        # matched gains leave no surplus at all here; a cue 4 times too strong leaves 0.3-0.8 mJ
+        monitor = PassivityMonitor(tolerance=1e-4)
+        f_h = human_force(rng, 0.3)
+        flags, locked, t = ControlStatus.OK, np.zeros(6, dtype=bool), 0.0
+        for _ in range(300):
+            cmd = controller.step(hsc.Observation(q_a, q_b, cube, target_b, object_a_rotation=R_o), device.twist)
+            assert cmd.mode is Mode.NEAR
+            flags |= cmd.status
+            monitor.update(t, device.kinetic_energy() + device.potential_energy() + cmd.cost.value)
+            if not np.array_equal(cmd.locked_axes, locked):
+                locked = cmd.locked_axes
+                device.lock_axes(locked) if locked.any() else device.unlock()
+            monitor.add_work(device.step(cmd.master_force, f_h(t), DT).human_work)
+            q_a, q_b, t = q_a + DT * cmd.qdot_a, q_b + DT * cmd.qdot_b, t + DT
+        H = system.cost.evaluate_q(q_a, q_b).value
+        monitor.update(t, device.kinetic_energy() + device.potential_energy() + H)
+        if flags & SCALED:
+            continue
+        checked += 1
+        worst = max(worst, monitor.max_surplus)
+        assert not monitor.violated, (level, monitor.verdict)
+    assert checked >= 6, checked
+    print(f"{level}: worst surplus {worst:.2e} J over {checked} trajectories")
