@@ -12,6 +12,7 @@ import json
 import math
 import re
 import signal
+import subprocess
 import threading
 import time
 from typing import Any
@@ -190,7 +191,12 @@ def test_device_lost_stops_arm_a_then_ctrl_c_stops_both(graph):
     assert monitor.hsc_status[-1]["device_lost"] is True
 
     run.signal(signal.SIGINT)
-    code = run.wait(10.0)
+    # about 1 s on a quiet machine; once in a full suite on the 2 cores it took over 10 s (the nodes'
+    # middleware teardown under load), so the bound is generous and a miss shows what hsc run printed
+    try:
+        code = run.wait(30.0)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"hsc run did not exit within 30 s of SIGINT\n{run.output()}")
     assert code == 0, run.output()
     assert any("both arms sent zero velocity" in line for line in run.stdout), run.output()
     time.sleep(0.2)
