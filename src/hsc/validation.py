@@ -134,14 +134,29 @@ def finite_matrix(value: object, rows: int | None, cols: int | None, what: str,
     return array
 
 
+def _is_rotation(R: np.ndarray) -> bool:
+    """Orthonormal to 1e-6 and right-handed."""
+    return bool(np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0)
+
+
 def rigid_transform(T: object, what: str, error: type[HscError] = InvalidConfiguration) -> np.ndarray:
     """``T`` as a new float 4x4 rigid transform (orthonormal rotation with det +1, last row 0 0 0 1)."""
     M = finite_matrix(T, 4, 4, what, error)
-    R = M[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0 or not np.allclose(M[3], [0, 0, 0, 1]):
+    if not _is_rotation(M[:3, :3]) or not np.allclose(M[3], [0, 0, 0, 1]):
         raise error(f"{what} must be a rigid transform (orthonormal rotation, last row 0 0 0 1)")
     return M
 
 
+def rotation_matrix(R: object, what: str, error: type[HscError] = InvalidConfiguration) -> np.ndarray:
+    """``R`` as a new float (3, 3) rotation matrix (finite, orthonormal to 1e-6, det +1)."""
+    try:
+        M = finite_matrix(R, 3, 3, what, error)
+    except HscError:
+        M = None
+    if M is None or not _is_rotation(M):
+        raise error(f"{what} must be a (3, 3) rotation matrix (orthonormal, det +1)")
+    return M
+
+
 __all__ = ["finite_matrix", "finite_number", "finite_vector", "is_real", "nonnegative_number", "positive_number",
-           "require_nonnegative", "require_positive", "require_range", "rigid_transform", "show"]
+           "require_nonnegative", "require_positive", "require_range", "rigid_transform", "rotation_matrix", "show"]

@@ -43,7 +43,7 @@ from hsc.devices.profiles import DeviceProfile
 from hsc.devices.saturation import wrench_caps
 from hsc.errors import InvalidConfiguration, InvalidParameter
 from hsc.system import DualArmSystem
-from hsc.validation import positive_number
+from hsc.validation import positive_number, rotation_matrix
 from hsc.vision import CameraIntrinsics, Feature, project_optical_xyz
 
 _CONSTRAINT_VIOLATED = ControlStatus.CONSTRAINT_VIOLATED.value
@@ -60,18 +60,6 @@ DEFAULT_CONTROL_PERIOD = 0.01  # [s] the paper's 100 Hz control loop (sec. IV-A)
 
 
 _vector = bounded_vector  # inputs: finite and |entry| <= INPUT_BOUND (hsc.control.guard)
-
-
-def _rotation(value: object, what: str) -> np.ndarray:
-    """A (3, 3) rotation matrix (finite, orthonormal to 1e-6, right-handed), else InvalidConfiguration."""
-    try:
-        R = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        R = None
-    if R is None or R.shape != (3, 3) or not np.all(np.isfinite(R)) \
-            or not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-        raise InvalidConfiguration(f"{what} must be a (3, 3) rotation matrix (world from object axes)")
-    return R
 
 
 @dataclass(frozen=True)
@@ -223,12 +211,11 @@ class SharedController:
             mode = self.switch.update(math.sqrt(dx * dx + dy * dy + dz * dz))
         else:
             mode = Mode.TELEOP
-        # the law of arm A: the phase's, except eq 8 near the object at autonomy level none
-        law = Mode.TELEOP if mode is Mode.NEAR and not self.autonomy.pointing else mode
+        law = self._law(mode)
         held = bool(observation.object_held)
         R_object = None
         if law is Mode.NEAR and self.autonomy.roll and observation.object_a_rotation is not None:
-            R_object = _rotation(observation.object_a_rotation, "observation.object_a_rotation")
+            R_object = rotation_matrix(observation.object_a_rotation, "observation.object_a_rotation")
         grad_law = cost.grad_a  # the gradient the law of arm A descends (far phase: step-limited below)
         a = operator_arm_command(law, kin_a, u_m, p_object, grad_law, system.arm_a.qdot_max, self.params,
                                  self.R_world_master, held, self.autonomy, R_object)
@@ -278,7 +265,7 @@ class SharedController:
         """The safe command of hsc.control.guard for a tick whose H or gradients are not finite: zero
         demand through the rate limits, zero cue, the phase kept, OUTPUT_GUARDED set."""
         mode = (self.switch.mode or Mode.FAR) if self.condition.shared_control else Mode.TELEOP
-        law = Mode.TELEOP if mode is Mode.NEAR and not self.autonomy.pointing else mode
+        law = self._law(mode)
         qdot_a, qdot_b, force = np.zeros(self.system.arm_a.dof), np.zeros(self.system.arm_b.dof), np.zeros(6)
         status |= _OUTPUT_GUARDED
         if self.limiters:
@@ -288,6 +275,10 @@ class SharedController:
                        float("nan"), force, kin_a.T_world_tool, kin_b.T_world_tool, np.zeros_like(qdot_a),
                        np.zeros_like(qdot_b), None,
                        interface_map(law, self.params, self.R_world_master, selection=self.autonomy.selection))
+
+    def _law(self, mode: Mode) -> Mode:
+        """The law arm A runs in phase ``mode``: the phase's, except eq 8 near the object at autonomy level none."""
+        return Mode.TELEOP if mode is Mode.NEAR and not self.autonomy.pointing else mode
 
     def _locked_axes(self, law: Mode, translation_only: bool = False) -> np.ndarray:
         """(6,) bool: the master axes the law leaves unused (footnote 1): near the object the autonomy

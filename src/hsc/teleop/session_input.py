@@ -190,9 +190,7 @@ class SessionInput:
         force from the next tick, like a parameter change."""
         level = autonomy_level(name).name
         with self._lock:
-            if level != self.tuning.params.control.autonomy:
-                self.tuning.params = self.tuning.params.with_overrides({"control.autonomy": level})
-                self.tuning.version += 1
+            if self.tuning.set_autonomy(level):
                 self._pending_rebuild = True
                 self._message = f"autonomy {level}"
         return level

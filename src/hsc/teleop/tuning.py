@@ -177,6 +177,15 @@ class Tuning:
             raise
         return path
 
+    def set_autonomy(self, level: str) -> bool:
+        """Arm A's autonomy level (``control.autonomy``, a name of hsc.params.AUTONOMY_LEVEL_NAMES, already
+        checked by the caller); whether it changed."""
+        if level == self.params.control.autonomy:
+            return False
+        self.params = self.params.with_overrides({"control.autonomy": level})
+        self.version += 1
+        return True
+
     def load(self, path: str | Path) -> SystemParams:
         """Replace the parameters by a file's (validated; on error nothing changes and
         InvalidParameter is raised), force cap included."""
