@@ -594,9 +594,9 @@ def test_rollout_of_a_period_is_identical_to_stepping_one_by_one(system: hsc.Dua
     runs = {"rollout": 0}
     rollout_substeps = rolled._rollout_substeps
 
-    def counted(commands: np.ndarray) -> int:
+    def counted(v_prev: np.ndarray, v: np.ndarray, held: bool) -> int:
         runs["rollout"] += 1
-        return rollout_substeps(commands)
+        return rollout_substeps(v_prev, v, held)
 
     monkeypatch.setattr(rolled, "_rollout_substeps", counted)
     monkeypatch.setattr(stepped, "_rollout_substeps", None)  # never called
@@ -646,7 +646,8 @@ def test_a_period_rolls_out_only_when_no_limit_stop_can_act() -> None:
         q_ref = rng.choice([lo, hi]) + rng.uniform(-0.03, 0.03)
         q_ref = min(max(q_ref, lo), hi)
         v_prev, v = rng.uniform(-2.0, 2.0, 2)
-        if not _clear_of_limits([q_ref], [v_prev], [v], T, [lo + LIMIT_MARGIN], [hi - LIMIT_MARGIN]):
+        if not _clear_of_limits(np.array([q_ref]), np.array([v_prev]), np.array([v]), T,
+                                np.array([lo + LIMIT_MARGIN]), np.array([hi - LIMIT_MARGIN])):
             assert max(q_ref + T * max(v_prev, v, 0.0) - hi, lo - q_ref - T * min(v_prev, v, 0.0)) > -2 * LIMIT_MARGIN
             continue
         rolled += 1

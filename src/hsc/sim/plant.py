@@ -26,8 +26,6 @@ All poses are in the world frame (z up, floor z = 0, belt along x), SI units.
 
 from __future__ import annotations
 
-import math
-
 import mujoco
 import mujoco.rollout
 import numpy as np
@@ -39,7 +37,7 @@ from hsc.sim.config import ServoGains, SimRates
 from hsc.sim.contacts import CONTACT_MERGE_TIME, ContactMonitor, ab_contact_bodies, geom_body_names, touches
 from hsc.sim.plant_state import PlantState
 from hsc.sim.scene import ArmIndex, ObjectIndex, Scene, build_scene, set_arm_configuration
-from hsc.sim.servo_ramp import LIMIT_MARGIN, clear_of_limits
+from hsc.sim.servo_ramp import LIMIT_MARGIN, all_finite, clear_of_limits, servo_rows, within_following_error
 from hsc.system import DualArmSystem, system_from_layout
 from hsc.validation import finite_number, nonnegative_number
 from hsc.vision import CameraIntrinsics
@@ -110,7 +108,7 @@ class Plant:
         # the rollout records the A-B contact sensor per step; a scene without it steps one by one
         self._roller = mujoco.rollout.Rollout(nthread=0) if rollout and self.scene.ab_contact_adr >= 0 else None
         n_sub = self.rates.substeps
-        self._substep_ramp = ((np.arange(n_sub) + 0.5) / n_sub)[:, None]  # midpoints of the substeps [-]
+        self._substep_ramp = (np.arange(n_sub) + 0.5) / n_sub  # midpoints of the substeps [-]
         self._geom_body_names = geom_body_names(self.model)
         self._ab_bodies_key = b""  # contact geom pairs of the cached A-B body list
         self._ab_bodies: tuple[tuple[str, str], ...] = ()
@@ -219,7 +217,7 @@ class Plant:
         act, ctrl = self._act, self._ctrl
         # both arms at once, as one vector [A | B]; np.clip(v, lo, hi) is
         # np.minimum(np.maximum(v, lo), hi), and the ufuncs skip np.clip's overhead
-        v = np.concatenate((self.arm_a.check_q(qdot_a, "qdot_a"), self.arm_b.check_q(qdot_b, "qdot_b")))
+        v = self._joint_commands(qdot_a, qdot_b)
         v = np.minimum(np.maximum(v, self._qdot_min), self._qdot_max)
         self._gripper_closed = bool(gripper_closed)
         ctrl[self._gripper_ctrl_a] = self._gripper_close if gripper_closed else self._gripper_open
@@ -236,7 +234,7 @@ class Plant:
             # far from the limits (every target stays LIMIT_MARGIN inside them over the period whatever
             # MuJoCo's rounding) none of the limit stops below can act: then one rollout runs the period
             clear = self._roller is not None and clear_of_limits(
-                q_ref.tolist(), v_prev.tolist(), v.tolist(), T, self._q_min_inside, self._q_max_inside)
+                q_ref, v_prev, v, T, self._q_min_inside, self._q_max_inside)
             if not clear:
                 # near a limit the end of the ramp is lowered so the target lands on it (never reversed)
                 v = np.minimum(v, np.maximum(0.0, 2.0 * (q_hi - q_ref) / T - v_prev))
@@ -248,11 +246,11 @@ class Plant:
                 mujoco.mj_mulM(m, self.data, self._tau_full, self._accel_full)
                 applied[self._qvel_at] = self._tau_full[self._qvel_at]
             # midpoint of each substep: the target advances by exactly T (v_prev + v) / 2 per period
-            v_sub = v_prev + dv * self._substep_ramp
             if clear:
-                events = self._rollout_substeps(v_sub)
+                events = self._rollout_substeps(v_prev, v, held=False)
                 self._v_applied = v
             else:
+                v_sub = v_prev + dv * self._substep_ramp[:, None]
                 h = T / n_sub
                 events = 0
                 for v_i in v_sub:
@@ -273,31 +271,37 @@ class Plant:
             q_ref = act[act_at]
             v = np.minimum(np.maximum(v, (q_lo - q_ref) / T), (q_hi - q_ref) / T)  # stop targets at limits
             if self._roller is not None:
-                self._new_events = self._rollout_substeps(np.broadcast_to(v, (n_sub, v.size)))
+                self._new_events = self._rollout_substeps(v, v, held=True)
             else:
                 ctrl[target_at] = v
                 ctrl[feedforward_at] = v
                 self._new_events = self._monitor.advance(m, self.data, n_sub)
         self._check_health()
         e = gains.max_following_error
-        q = self._qpos[self._qpos_chain_at]
-        act[self._act_at] = np.minimum(np.maximum(np.minimum(np.maximum(act[self._act_at], q - e), q + e),
-                                                  self._q_min), self._q_max)
+        within_following_error(act, self._act_at, self._qpos, self._qpos_chain_at, e, self._q_min, self._q_max)
         return self.state()
 
-    def _rollout_substeps(self, commands: np.ndarray) -> int:
+    def _joint_commands(self, qdot_a: np.ndarray, qdot_b: np.ndarray) -> np.ndarray:
+        """Both arms' joint-velocity commands [rad/s] as one new vector [A | B]; anything but two finite
+        float vectors of the arms' sizes goes through the arms' checks (and their messages)."""
+        if (type(qdot_a) is np.ndarray and type(qdot_b) is np.ndarray and qdot_a.dtype == _FLOAT == qdot_b.dtype
+                and qdot_a.shape == self._command_shapes[0] and qdot_b.shape == self._command_shapes[1]
+                and all_finite(qdot_a, qdot_b)):
+            return np.concatenate((qdot_a, qdot_b))
+        return np.concatenate((self.arm_a.check_q(qdot_a, "qdot_a"), self.arm_b.check_q(qdot_b, "qdot_b")))
+
+    def _rollout_substeps(self, v_prev: np.ndarray, v: np.ndarray, held: bool) -> int:
         """The period's physics steps as one ``mujoco.rollout`` (a C loop over ``mj_step``): substep i
-        runs with the servo commands ``commands[i]`` (n_sub, n) [rad/s] (target rate and velocity
-        feed-forward of every arm joint), every other input of mjData (gripper, applied forces) as
-        set; the A-B contact sensor is recorded after each step. The new A-B contact events."""
+        runs with the servo commands (target rate and velocity feed-forward of every arm joint) of the
+        ramp from ``v_prev`` to ``v`` (n,) [rad/s] at its midpoint, or ``v`` when ``held``
+        (:func:`~hsc.sim.servo_ramp.servo_rows`), every other input of mjData (gripper, applied forces)
+        as set; the A-B contact sensor is recorded after each step. The new A-B contact events."""
         m, d = self.model, self.data
         mujoco.mj_getState(m, d, self._rollout_state0_row, _FULL_PHYSICS)
-        self._rollout_warmstart0_row[:] = d.qacc_warmstart
+        self._rollout_warmstart0_row[:] = self._qacc_warmstart
         inputs = self._rollout_input_rows
         mujoco.mj_getState(m, d, inputs[0], _USER_INPUTS)
-        inputs[1:] = inputs[0]
-        for target, feedforward, joints in self._servo_columns:
-            inputs[:, target] = inputs[:, feedforward] = commands[:, joints]
+        servo_rows(inputs, v_prev, v, self._substep_ramp, held, self._target_at, self._feedforward_at)
         counts = self._warning_counts.tolist()
         assert self._roller is not None
         self._roller.rollout(self._rollout_models, self._rollout_datas, self._rollout_state0, self._rollout_inputs,
@@ -315,11 +319,7 @@ class Plant:
         if counts != self._warnings:
             fired = [w.name for w in _WARNINGS if counts[int(w)] > self._warnings[int(w)]]
         self._warnings = counts
-        # a sum is finite iff every entry is, unless finite entries overflow it: then look closer
-        qpos, qvel = self._qpos, self._qvel
-        finite = ((math.isfinite(_add(qpos)) or bool(np.all(np.isfinite(qpos))))
-                  and (math.isfinite(_add(qvel)) or bool(np.all(np.isfinite(qvel)))))
-        if fired or not finite:
+        if fired or not all_finite(self._qpos, self._qvel):
             self._broken = ", ".join(fired) or "non-finite state"
             raise HscError(f"MuJoCo simulation became unstable at t = {d.time:.4f} s ({self._broken}); "
                            "the plant must be reset (smaller physics step or softer gains may help)")
@@ -330,8 +330,7 @@ class Plant:
         d = self.data
         self._indexed = d
         self._act, self._ctrl, self._qpos, self._qvel = d.act, d.ctrl, d.qpos, d.qvel
-        self._sensordata = d.sensordata
-        self._xpos, self._xmat = d.xpos, d.xmat
+        self._sensordata, self._qacc_warmstart = d.sensordata, d.qacc_warmstart
         self._warning_counts = d.warning.number  # a live view of mjData.warning[:].number
         a, b = self.scene.arm_a, self.scene.arm_b
         # servo commands of both arms as one vector [A | B]
@@ -340,25 +339,37 @@ class Plant:
         self._qpos_chain_at = np.concatenate([a.qpos, b.qpos]).astype(np.intp)
         self._q_min = np.concatenate([a.q_min, b.q_min])
         self._q_max = np.concatenate([a.q_max, b.q_max])
-        self._q_min_inside = (self._q_min + LIMIT_MARGIN).tolist()  # [rad] bounds of _clear_of_limits
-        self._q_max_inside = (self._q_max - LIMIT_MARGIN).tolist()
+        self._q_min_inside = self._q_min + LIMIT_MARGIN  # [rad] bounds of clear_of_limits
+        self._q_max_inside = self._q_max - LIMIT_MARGIN
         self._qdot_max = np.concatenate([self.arm_a.qdot_max, self.arm_b.qdot_max]).astype(float)
         self._qdot_min = -self._qdot_max
+        self._command_shapes = ((self.arm_a.dof,), (self.arm_b.dof,))
         self._gripper_ctrl_a = _slice(a.gripper_target)
         self._gripper_ctrl_b = _slice(b.gripper_target)
         self._gripper_close = -a.gripper_speed
         self._gripper_open = np.array(a.gripper_speed, dtype=float)
         # state gathers: qpos [q_a | q_b | A's gripper], qvel [qdot_a | qdot_b], act [q_ref_a | q_ref_b]
         na, nb = len(a.qpos), len(b.qpos)
-        self._n = (na, nb)
         self._qpos_at = np.concatenate([a.qpos, b.qpos, a.gripper_qpos]).astype(np.intp)
         self._qvel_at = np.concatenate([a.dof, b.dof]).astype(np.intp)
         self._act_at = np.concatenate([a.act, b.act]).astype(np.intp)
         self._accel_full = np.zeros(self.model.nv)  # scratch of the acceleration feed-forward
         self._tau_full = np.zeros(self.model.nv)
         self._object_names = tuple(self.scene.objects)
-        self._object_pose_at = _pose_gather(self.model.nbody, [obj.body for obj in self.scene.objects.values()])
+        # the state in one gather from [qpos | qvel | act | xmat | xpos | 0, 1]: qpos [q_a | q_b | A's
+        # gripper], qvel [qdot_a | qdot_b], act [q_ref_a | q_ref_b], then the objects' poses (k, 4, 4)
+        m = self.model
+        self._state_sources = (d.qpos, d.qvel, d.act, d.xmat.ravel(), d.xpos.ravel(), _ZERO_ONE)
+        offset_qvel, offset_act, offset_xmat = m.nq, m.nq + m.nv, m.nq + m.nv + m.na
+        object_poses_at = _pose_gather(m.nbody, [obj.body for obj in self.scene.objects.values()])
+        self._state_at = np.concatenate((self._qpos_at, offset_qvel + self._qvel_at, offset_act + self._act_at,
+                                         offset_xmat + object_poses_at.ravel()))
+        # the gathered vector's parts: q_a, q_b, A's finger joints, qdot_a, qdot_b, q_ref_a, q_ref_b, the poses
+        ends = np.cumsum([na, nb, len(a.gripper_qpos), na, nb, na, nb])
+        self._state_parts = tuple(slice(int(lo), int(hi)) for lo, hi in zip([0, *ends[:-1]], ends, strict=True)) \
+            + (slice(int(ends[-1]), None),)
         self._cube_half = tuple((0.5 * self._cube.size).tolist())
+        self._cube_rest_z = float(self._cube.rest_position[2])
         fingers = a.gripper_geoms
         grip = self.scene.grip_contact_adr
         # cube_in_gripper from the sensors when each gripper link has one, else by scanning contacts
@@ -375,9 +386,6 @@ class Plant:
         self._rollout_ab_found = self._rollout_sensors[0, :, self.scene.ab_contact_adr]
         self._rollout_state0_row, self._rollout_warmstart0_row = self._rollout_state0[0], self._rollout_warmstart0[0]
         self._rollout_input_rows = self._rollout_inputs[0]  # ctrl first: its columns are the actuators'
-        # per arm: its target-rate and feed-forward columns (slices where evenly spaced) and its joints in [A | B]
-        self._servo_columns = tuple((_slice(arm.target), _slice(arm.feedforward), slice(start, start + len(arm.target)))
-                                    for arm, start in ((a, 0), (b, len(a.target))))
 
     # --- observation ---------------------------------------------------------------------------
 
@@ -387,21 +395,17 @@ class Plant:
         if d is not self._indexed:
             self._index_plant_data()
         cube = self._cube
-        na, nb = self._n
-        # one gather per mjData array; the fields are read-only views of these private copies
-        qpos = self._qpos[self._qpos_at]
-        qvel = self._qvel[self._qvel_at]
-        act = self._act[self._act_at]
-        # the objects' poses (k, 4, 4) in one gather from [xmat | xpos | 0, 1]
-        T = np.concatenate((self._xmat.ravel(), self._xpos.ravel(), _ZERO_ONE))[self._object_pose_at]
-        for a in (qpos, qvel, act, T):
-            a.flags.writeable = False
+        # one gather from mjData; the fields are read-only views of this private copy
+        gathered = np.concatenate(self._state_sources)[self._state_at]
+        gathered.flags.writeable = False
+        q_a, q_b, fingers_q, qdot_a, qdot_b, q_ref_a, q_ref_b, poses_at = self._state_parts
+        T = gathered[poses_at].reshape(-1, 4, 4)
         poses = dict(zip(self._object_names, T, strict=True))
         T_cube = poses[self._grasp]
         r0, r1, r2, z = T_cube[2].tolist()
         hx, hy, hz = self._cube_half
         lowest = z - (abs(r0) * hx + abs(r1) * hy + abs(r2) * hz)  # lowest corner: z - |R_z,:| . half size
-        found = self._sensordata
+        found = self._sensordata.tolist()  # a few contact sensors, as Python floats
         if self._grip_adr is not None:
             in_gripper = len(self._grip_adr) >= 2 and all(found[i] > 0.0 for i in self._grip_adr)
         else:
@@ -417,18 +421,18 @@ class Plant:
             bodies_ab = self._ab_bodies
         return PlantState(
             t=float(d.time),
-            q_a=qpos[:na], q_b=qpos[na:na + nb],
-            qdot_a=qvel[:na], qdot_b=qvel[na:],
-            q_ref_a=act[:na], q_ref_b=act[na:],
+            q_a=gathered[q_a], q_b=gathered[q_b],
+            qdot_a=gathered[qdot_a], qdot_b=gathered[qdot_b],
+            q_ref_a=gathered[q_ref_a], q_ref_b=gathered[q_ref_b],
             T_world_cube=T_cube, T_world_parallelepiped=poses.get(self._target),
             object_poses=poses,
-            gripper_opening=float(sum(qpos[na + nb:].tolist())),
+            gripper_opening=float(sum(gathered[fingers_q].tolist())),
             gripper_closed=self._gripper_closed,
             new_ab_contacts=self._new_events,
             ab_contact_events=self._monitor.events,
             ab_in_contact=self._monitor.in_contact,
             ab_contact_bodies=bodies_ab,
-            cube_lifted_height=float(T_cube[2, 3] - cube.rest_position[2]),
+            cube_lifted_height=z - self._cube_rest_z,
             cube_clearance=float(lowest - self._belt_top),
             cube_in_gripper=bool(in_gripper),
             conveyor_speed=self._conveyor_speed,
@@ -460,6 +464,7 @@ def _check_same_arm(arm: Arm, index: ArmIndex) -> None:
 
 
 _ZERO_ONE = np.array([0.0, 1.0])
+_FLOAT = np.dtype(float)
 
 
 def _pose_gather(nbody: int, bodies: list[int]) -> np.ndarray:
@@ -472,9 +477,6 @@ def _pose_gather(nbody: int, bodies: list[int]) -> np.ndarray:
         at[k, 3] = 12 * nbody  # the 0
         at[k, 3, 3] = 12 * nbody + 1  # the 1
     return at
-
-
-_add = np.add.reduce  # ndarray.sum without its Python-level wrapper
 
 
 def _slice(index: np.ndarray) -> slice | np.ndarray:
