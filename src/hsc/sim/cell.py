@@ -65,7 +65,8 @@ class SimulatedCell:
         self.participant: SimulatedOperator | None = participant
         if participant is not None:
             participant.reset(self.master)
-        self.dt_master = self.rates.control_dt / self.rates.master_ticks
+        self._master_ticks = self.rates.master_ticks
+        self.dt_master = self.rates.control_dt / self._master_ticks
 
     @property
     def state(self) -> PlantState:
@@ -104,7 +105,7 @@ class SimulatedCell:
         op = self.participant
         if op is not None:
             op.perceive(state.t, command.T_world_tool_a, state.T_world_cube, state.gripper_opening)
-        mean = self.device.advance(command, state.t, self.rates.master_ticks, self.dt_master)
+        mean = self.device.advance(command, state.t, self._master_ticks, self.dt_master)
         self.hub.step()
         self.device.touch()
         return mean

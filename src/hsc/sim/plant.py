@@ -108,6 +108,7 @@ class Plant:
         # the rollout records the A-B contact sensor per step; a scene without it steps one by one
         self._roller = mujoco.rollout.Rollout(nthread=0) if rollout and self.scene.ab_contact_adr >= 0 else None
         n_sub = self.rates.substeps
+        self._period, self._substeps = self.rates.control_dt, n_sub  # [s], [-]: fixed by the scene's time step
         self._substep_ramp = (np.arange(n_sub) + 0.5) / n_sub  # midpoints of the substeps [-]
         self._geom_body_names = geom_body_names(self.model)
         self._ab_bodies_key = b""  # contact geom pairs of the cached A-B body list
@@ -213,7 +214,7 @@ class Plant:
             raise InvalidConfiguration(f"gripper_closed must be a bool, got {gripper_closed!r}")
         if self.data is not self._indexed:
             self._index_plant_data()
-        m, T = self.model, self.rates.control_dt
+        m, T = self.model, self._period
         act, ctrl = self._act, self._ctrl
         # both arms at once, as one vector [A | B]; np.clip(v, lo, hi) is
         # np.minimum(np.maximum(v, lo), hi), and the ufuncs skip np.clip's overhead
@@ -222,7 +223,7 @@ class Plant:
         self._gripper_closed = bool(gripper_closed)
         ctrl[self._gripper_ctrl_a] = self._gripper_close if gripper_closed else self._gripper_open
         ctrl[self._gripper_ctrl_b] = 0.0
-        gains, n_sub = self.gains, self.rates.substeps
+        gains, n_sub = self.gains, self._substeps
         target_at, feedforward_at, act_at = self._target_at, self._feedforward_at, self._act_at
         q_lo, q_hi = self._q_min, self._q_max
         if gains.interpolate_commands:
@@ -240,7 +241,7 @@ class Plant:
                 v = np.minimum(v, np.maximum(0.0, 2.0 * (q_hi - q_ref) / T - v_prev))
                 v = np.maximum(v, np.minimum(0.0, 2.0 * (q_lo - q_ref) / T - v_prev))
             dv = v - v_prev
-            applied = self.data.qfrc_applied
+            applied = self._qfrc_applied
             if gains.acceleration_feedforward:
                 self._accel_full[self._qvel_at] = dv / T
                 mujoco.mj_mulM(m, self.data, self._tau_full, self._accel_full)
@@ -330,7 +331,7 @@ class Plant:
         d = self.data
         self._indexed = d
         self._act, self._ctrl, self._qpos, self._qvel = d.act, d.ctrl, d.qpos, d.qvel
-        self._sensordata, self._qacc_warmstart = d.sensordata, d.qacc_warmstart
+        self._sensordata, self._qacc_warmstart, self._qfrc_applied = d.sensordata, d.qacc_warmstart, d.qfrc_applied
         self._warning_counts = d.warning.number  # a live view of mjData.warning[:].number
         a, b = self.scene.arm_a, self.scene.arm_b
         # servo commands of both arms as one vector [A | B]
@@ -419,24 +420,24 @@ class Plant:
                 self._ab_bodies_key = key
                 self._ab_bodies = ab_contact_bodies(m, d, self.scene, self._geom_body_names)
             bodies_ab = self._ab_bodies
-        return PlantState(
-            t=float(d.time),
-            q_a=gathered[q_a], q_b=gathered[q_b],
-            qdot_a=gathered[qdot_a], qdot_b=gathered[qdot_b],
-            q_ref_a=gathered[q_ref_a], q_ref_b=gathered[q_ref_b],
-            T_world_cube=T_cube, T_world_parallelepiped=poses.get(self._target),
-            object_poses=poses,
-            gripper_opening=float(sum(gathered[fingers_q].tolist())),
-            gripper_closed=self._gripper_closed,
-            new_ab_contacts=self._new_events,
-            ab_contact_events=self._monitor.events,
-            ab_in_contact=self._monitor.in_contact,
-            ab_contact_bodies=bodies_ab,
-            cube_lifted_height=z - self._cube_rest_z,
-            cube_clearance=float(lowest - self._belt_top),
-            cube_in_gripper=bool(in_gripper),
-            conveyor_speed=self._conveyor_speed,
-        )
+        return PlantState.from_fields({
+            "t": float(d.time),
+            "q_a": gathered[q_a], "q_b": gathered[q_b],
+            "qdot_a": gathered[qdot_a], "qdot_b": gathered[qdot_b],
+            "q_ref_a": gathered[q_ref_a], "q_ref_b": gathered[q_ref_b],
+            "T_world_cube": T_cube, "T_world_parallelepiped": poses.get(self._target),
+            "object_poses": poses,
+            "gripper_opening": float(sum(gathered[fingers_q].tolist())),
+            "gripper_closed": self._gripper_closed,
+            "new_ab_contacts": self._new_events,
+            "ab_contact_events": self._monitor.events,
+            "ab_in_contact": self._monitor.in_contact,
+            "ab_contact_bodies": bodies_ab,
+            "cube_lifted_height": z - self._cube_rest_z,
+            "cube_clearance": float(lowest - self._belt_top),
+            "cube_in_gripper": bool(in_gripper),
+            "conveyor_speed": self._conveyor_speed,
+        })
 
     def cube_grasped_and_lifted(self, min_height: float = 0.05) -> bool:
         """:meth:`PlantState.cube_grasped_and_lifted` of the current state."""

@@ -4,7 +4,7 @@ that consumers (the loop's robots, teleop, the ROS 2 stand-in) name it without t
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -47,7 +47,21 @@ class PlantState:
     cube_in_gripper: bool
     conveyor_speed: float = 0.0  # [m/s]
 
+    @classmethod
+    def from_fields(cls, values: dict[str, object]) -> PlantState:
+        """The state of ``values``, every field by name, built without the frozen dataclass's
+        ``object.__setattr__`` per field (a fifth of the plant's state snapshot, once per period);
+        the same object as ``PlantState(**values)``."""
+        if values.keys() != _FIELD_NAMES:
+            raise TypeError(f"PlantState fields {sorted(_FIELD_NAMES)} expected, got {sorted(values)}")
+        state = cls.__new__(cls)
+        state.__dict__.update(values)
+        return state
+
     def cube_grasped_and_lifted(self, min_height: float = 0.05) -> bool:
         """Task success (sec. IV-A, "the object is lifted from the ground"): the cube touches both
         fingers and its bottom is at least ``min_height`` [m] above the belt top."""
         return self.cube_in_gripper and self.cube_clearance >= min_height
+
+
+_FIELD_NAMES = frozenset(field.name for field in fields(PlantState))
