@@ -11,7 +11,7 @@ import pytest
 import hsc
 from hsc.errors import InvalidConfiguration
 from hsc.sim import Plant, PlantState
-from hsc.sim.servo_ramp import all_finite, servo_rows, within_following_error
+from hsc.sim.servo_ramp import all_finite, ramp_acceleration, servo_rows, within_following_error
 
 
 def test_servo_rows_hold_the_period_inputs_and_ramp_the_servo_columns() -> None:
@@ -31,6 +31,17 @@ def test_servo_rows_hold_the_period_inputs_and_ramp_the_servo_columns() -> None:
         expected[:, target_at] = expected[:, feedforward_at] = commands
         servo_rows(rows, v_prev, v, ramp, held, target_at, feedforward_at)
         assert rows.tobytes() == expected.tobytes()  # bit for bit, signed zeros included
+
+
+def test_ramp_acceleration_is_numpys() -> None:
+    """(v - v_prev) / T into the listed entries, the others untouched, bit for bit."""
+    rng = np.random.default_rng(4)
+    at = np.array([0, 1, 2, 5, 6, 7])
+    v_prev, v = rng.uniform(-2.0, 2.0, (2, at.size))
+    acceleration, expected = np.full(9, 7.0), np.full(9, 7.0)
+    expected[at] = (v - v_prev) / 0.01
+    ramp_acceleration(acceleration, at, v_prev, v, 0.01)
+    assert acceleration.tobytes() == expected.tobytes()
 
 
 def test_following_error_clamp_is_numpys() -> None:

@@ -58,6 +58,7 @@ class PlantArm:
         self.name = arm.name
         self.joint_names: tuple[str, ...] = tuple(arm.joint_names)
         self._n = arm.dof
+        self._command_name = f"joint velocity command of arm {which.upper()}"
 
     def open(self) -> None:
         pass
@@ -79,7 +80,7 @@ class PlantArm:
         return JointSample(self.hub.stamp, s.q_b, s.qdot_b)
 
     def write_velocity(self, qdot: np.ndarray) -> None:
-        self.hub.qdot[self.which] = finite_vector(qdot, self._n, f"joint velocity command of arm {self.which.upper()}")
+        self.hub.qdot[self.which] = finite_vector(qdot, self._n, self._command_name)
 
     def write_gripper(self, closed: bool) -> None:
         if self.which == "a":  # only arm A carries a gripper in the paper's cell

@@ -37,7 +37,14 @@ from hsc.sim.config import ServoGains, SimRates
 from hsc.sim.contacts import CONTACT_MERGE_TIME, ContactMonitor, ab_contact_bodies, geom_body_names, touches
 from hsc.sim.plant_state import PlantState
 from hsc.sim.scene import ArmIndex, ObjectIndex, Scene, build_scene, set_arm_configuration
-from hsc.sim.servo_ramp import LIMIT_MARGIN, all_finite, clear_of_limits, servo_rows, within_following_error
+from hsc.sim.servo_ramp import (
+    LIMIT_MARGIN,
+    all_finite,
+    clear_of_limits,
+    ramp_acceleration,
+    servo_rows,
+    within_following_error,
+)
 from hsc.system import DualArmSystem, system_from_layout
 from hsc.validation import finite_number, nonnegative_number
 from hsc.vision import CameraIntrinsics
@@ -240,10 +247,9 @@ class Plant:
                 # near a limit the end of the ramp is lowered so the target lands on it (never reversed)
                 v = np.minimum(v, np.maximum(0.0, 2.0 * (q_hi - q_ref) / T - v_prev))
                 v = np.maximum(v, np.minimum(0.0, 2.0 * (q_lo - q_ref) / T - v_prev))
-            dv = v - v_prev
             applied = self._qfrc_applied
             if gains.acceleration_feedforward:
-                self._accel_full[self._qvel_at] = dv / T
+                ramp_acceleration(self._accel_full, self._qvel_at, v_prev, v, T)
                 mujoco.mj_mulM(m, self.data, self._tau_full, self._accel_full)
                 applied[self._qvel_at] = self._tau_full[self._qvel_at]
             # midpoint of each substep: the target advances by exactly T (v_prev + v) / 2 per period
@@ -251,7 +257,7 @@ class Plant:
                 events = self._rollout_substeps(v_prev, v, held=False)
                 self._v_applied = v
             else:
-                v_sub = v_prev + dv * self._substep_ramp[:, None]
+                v_sub = v_prev + (v - v_prev) * self._substep_ramp[:, None]
                 h = T / n_sub
                 events = 0
                 for v_i in v_sub:
@@ -294,9 +300,8 @@ class Plant:
     def _rollout_substeps(self, v_prev: np.ndarray, v: np.ndarray, held: bool) -> int:
         """The period's physics steps as one ``mujoco.rollout`` (a C loop over ``mj_step``): substep i
         runs with the servo commands (target rate and velocity feed-forward of every arm joint) of the
-        ramp from ``v_prev`` to ``v`` (n,) [rad/s] at its midpoint, or ``v`` when ``held``
-        (:func:`~hsc.sim.servo_ramp.servo_rows`), every other input of mjData (gripper, applied forces)
-        as set; the A-B contact sensor is recorded after each step. The new A-B contact events."""
+        ramp from ``v_prev`` to ``v`` (n,) [rad/s] at its midpoint, or ``v`` when ``held`` (``servo_rows``),
+        every other input of mjData as set; the A-B contact sensor is recorded per step. The new A-B events."""
         m, d = self.model, self.data
         mujoco.mj_getState(m, d, self._rollout_state0_row, _FULL_PHYSICS)
         self._rollout_warmstart0_row[:] = self._qacc_warmstart
@@ -361,6 +366,7 @@ class Plant:
         # gripper], qvel [qdot_a | qdot_b], act [q_ref_a | q_ref_b], then the objects' poses (k, 4, 4)
         m = self.model
         self._state_sources = (d.qpos, d.qvel, d.act, d.xmat.ravel(), d.xpos.ravel(), _ZERO_ONE)
+        assert np.shares_memory(self._state_sources[3], d.xmat) and np.shares_memory(self._state_sources[4], d.xpos)
         offset_qvel, offset_act, offset_xmat = m.nq, m.nq + m.nv, m.nq + m.nv + m.na
         object_poses_at = _pose_gather(m.nbody, [obj.body for obj in self.scene.objects.values()])
         self._state_at = np.concatenate((self._qpos_at, offset_qvel + self._qvel_at, offset_act + self._act_at,

@@ -37,6 +37,13 @@ def clear_of_limits(q_ref: np.ndarray, v_prev: np.ndarray, v: np.ndarray, T: flo
 
 
 @_jit
+def ramp_acceleration(acceleration: np.ndarray, at: np.ndarray, v_prev: np.ndarray, v: np.ndarray, T: float) -> None:
+    """The ramp's reference acceleration ``(v - v_prev) / T`` [rad/s^2] of joint i into ``acceleration[at[i]]``."""
+    for i in range(at.shape[0]):
+        acceleration[at[i]] = (v[i] - v_prev[i]) / T
+
+
+@_jit
 def servo_rows(rows: np.ndarray, v_prev: np.ndarray, v: np.ndarray, ramp: np.ndarray, held: bool,
                target_at: np.ndarray, feedforward_at: np.ndarray) -> None:
     """Per-step inputs of a rolled-out period in place: ``rows`` (n_sub, m) starts with the inputs held
