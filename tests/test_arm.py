@@ -11,6 +11,7 @@ import pytest
 import hsc
 from hsc.robots import ROBOTS_DIR, viper
 from hsc.robots.dh import dh_chain, homogeneous
+from hsc.spheres import LinkSpheres, SphereModel
 
 
 def visp_closed_form(q: np.ndarray, spec: viper.ViperSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -122,6 +123,36 @@ def test_kinematics_many_equals_the_snapshots(system: hsc.DualArmSystem, seven_d
     with pytest.raises(hsc.InvalidConfiguration, match="non-finite"):
         arm.kinematics_many(np.array([np.zeros(6), [0, 0, np.nan, 0, 0, 0]]))
 
+
+
+def test_kinematics_without_live_pinocchio_views(system: hsc.DualArmSystem, monkeypatch: pytest.MonkeyPatch) -> None:
+    """On a Pinocchio build whose placements and Jacobian are not views of its memory the arm copies
+    them after each pass: the same snapshots to the last bit, and the sphere centres are the joint
+    placements applied to the spheres' local centres."""
+    paper = system.arm_a
+    rng = np.random.default_rng(5)
+    # spheres off every axis of their joint frames (the paper arm's lie in their joints' x-z planes)
+    spheres = SphereModel(tuple(LinkSpheres(ls.link, ls.centres + rng.normal(0.0, 0.05, ls.centres.shape), ls.radii)
+                                for ls in paper.sphere_model.links))
+    live = hsc.Arm(paper.model, paper.tool_frame, spheres, name="live", T_world_base=paper.T_world_base)
+    monkeypatch.setattr(hsc.arm, "_placement_view", lambda *args: None)
+    arm = hsc.Arm(paper.model, paper.tool_frame, spheres, name="copying", T_world_base=paper.T_world_base)
+    arm._J_live = None
+    assert not arm._joint_rows.live and not arm._tool_rows.live
+    Q = np.array([arm.random_configuration(rng) for _ in range(4)])
+    stacked = arm.kinematics_many(Q)
+    fields = ("q", "T_world_tool", "J_tool", "dJ_tool_dq", "sphere_centres", "sphere_jacobians")
+    for k, q in enumerate(Q):
+        got, want = arm.kinematics(q), live.kinematics(q)
+        for field in fields:
+            assert np.array_equal(getattr(got, field), getattr(want, field)), field
+        assert np.array_equal(got.T_world_tool, arm.data.oMf[arm._tool_id].homogeneous)
+        oMi = [M.homogeneous for M in arm.data.oMi]
+        for s, j in enumerate(arm.sphere_joint):
+            np.testing.assert_allclose(got.sphere_centres[s], oMi[j][:3, :3] @ arm.sphere_local[s] + oMi[j][:3, 3],
+                                       rtol=0, atol=1e-12)
+        for index, field in enumerate(("J_tool", "dJ_tool_dq", "sphere_centres", "sphere_jacobians"), start=1):
+            assert np.array_equal(stacked[index][k], getattr(want, field)), field
 
 def _write(tmp_path: Path, text: str) -> Path:
     path = tmp_path / "robot.urdf"

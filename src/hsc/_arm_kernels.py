@@ -11,17 +11,27 @@ _jit = njit(cache=True, nogil=True)
 
 
 @_jit
-def tool_and_spheres(J_spatial, hessian_raw, p, tool_cols, joint_poses, sphere_joint, sphere_local,
-                     sphere_cols):
-    """From Pinocchio's WORLD-convention Jacobian (6, n) and the tool joint's raw kinematic
-    Hessian buffer, build the tool-point Jacobian J_tool (6, n), its derivative (n, 6, n), the
-    sphere centres (S, 3) and their Jacobians (S, 3, n), all in world axes.
+def tool_and_spheres(J_spatial, hessian_raw, tool_placement, tool_cols, joint_placements, sphere_joint,
+                     sphere_local, sphere_cols):
+    """From Pinocchio's WORLD-convention Jacobian (6, n), the tool joint's raw kinematic Hessian
+    buffer and the world placements of the tool frame (12,) and of every joint (njoints, 12),
+    build T_world_tool (4, 4), the tool-point Jacobian J_tool (6, n), its derivative (n, 6, n),
+    the sphere centres (S, 3) and their Jacobians (S, 3, n), all in world axes.
 
-    Spatial columns xi_j = (v_j, w_j) give point velocities v_j + w_j x c. Hessian buffer order
-    is (k, column, row) (see hsc.arm). Columns at and beyond ``tool_cols`` / ``sphere_cols[s]``
-    do not move the point and are zero.
+    A placement row is Pinocchio's SE3 as it lies in memory: the rotation column by column
+    (row[3 c + r] = R[r, c]), then the translation (row[9:12]); see hsc.arm. Spatial columns
+    xi_j = (v_j, w_j) give point velocities v_j + w_j x c. Hessian buffer order is (k, column,
+    row) (see hsc.arm). Columns at and beyond ``tool_cols`` / ``sphere_cols[s]`` do not move the
+    point and are zero.
     """
     n = J_spatial.shape[1]
+    T_tool = np.zeros((4, 4))
+    for r in range(3):
+        for c in range(3):
+            T_tool[r, c] = tool_placement[3 * c + r]
+        T_tool[r, 3] = tool_placement[9 + r]
+    T_tool[3, 3] = 1.0
+    p = tool_placement[9:12]
     H = hessian_raw.reshape((n, n, 6))  # [k, col, row] = d J_spatial[row, col] / dq_k
     J_tool = np.zeros((6, n))
     for j in range(tool_cols):
@@ -47,30 +57,31 @@ def tool_and_spheres(J_spatial, hessian_raw, p, tool_cols, joint_poses, sphere_j
     centres = np.empty((S, 3))
     SJ = np.zeros((S, 3, n))
     for s in range(S):
-        T = joint_poses[sphere_joint[s]]
+        M = joint_placements[sphere_joint[s]]  # R[r, c] = M[3 c + r], translation M[9:12]
         lx, ly, lz = sphere_local[s, 0], sphere_local[s, 1], sphere_local[s, 2]
-        cx = T[0, 0] * lx + T[0, 1] * ly + T[0, 2] * lz + T[0, 3]
-        cy = T[1, 0] * lx + T[1, 1] * ly + T[1, 2] * lz + T[1, 3]
-        cz = T[2, 0] * lx + T[2, 1] * ly + T[2, 2] * lz + T[2, 3]
+        cx = M[0] * lx + M[3] * ly + M[6] * lz + M[9]
+        cy = M[1] * lx + M[4] * ly + M[7] * lz + M[10]
+        cz = M[2] * lx + M[5] * ly + M[8] * lz + M[11]
         centres[s, 0], centres[s, 1], centres[s, 2] = cx, cy, cz
         for j in range(sphere_cols[s]):
             wx, wy, wz = J_spatial[3, j], J_spatial[4, j], J_spatial[5, j]
             SJ[s, 0, j] = J_spatial[0, j] + wy * cz - wz * cy
             SJ[s, 1, j] = J_spatial[1, j] + wz * cx - wx * cz
             SJ[s, 2, j] = J_spatial[2, j] + wx * cy - wy * cx
-    return J_tool, dJ, centres, SJ
+    return T_tool, J_tool, dJ, centres, SJ
 
 
 @_jit
-def tool_and_spheres_many(J_spatial, hessian_raw, p, tool_cols, joint_poses, sphere_joint, sphere_local,
-                          sphere_cols):
-    """:func:`tool_and_spheres` for m configurations, inputs and outputs stacked along a first axis."""
+def tool_and_spheres_many(J_spatial, hessian_raw, tool_placement, tool_cols, joint_placements, sphere_joint,
+                          sphere_local, sphere_cols):
+    """:func:`tool_and_spheres` for m configurations, inputs and outputs stacked along a first axis
+    (no T_world_tool: the tool points are J_tool's reference points, tool_placement[:, 9:12])."""
     m, n = J_spatial.shape[0], J_spatial.shape[2]
     S = sphere_local.shape[0]
     J_tool, dJ = np.empty((m, 6, n)), np.empty((m, n, 6, n))
     centres, SJ = np.empty((m, S, 3)), np.empty((m, S, 3, n))
     for k in range(m):
-        J_tool[k], dJ[k], centres[k], SJ[k] = tool_and_spheres(J_spatial[k], hessian_raw[k], p[k], tool_cols,
-                                                               joint_poses[k], sphere_joint, sphere_local,
-                                                               sphere_cols)
+        _, J_tool[k], dJ[k], centres[k], SJ[k] = tool_and_spheres(J_spatial[k], hessian_raw[k], tool_placement[k],
+                                                                  tool_cols, joint_placements[k], sphere_joint,
+                                                                  sphere_local, sphere_cols)
     return J_tool, dJ, centres, SJ

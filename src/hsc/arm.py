@@ -83,6 +83,7 @@ class Arm:
         self.environment_auto_excluded: dict[str, int] = {}  # link -> spheres left out of h_E (hsc.floor_contact)
         self.sphere_coverage: dict[str, LinkCoverage] = {}
         self._attach_spheres(spheres, environment_exclude_links)
+        self._bind_pinocchio_buffers()
 
     # --- construction ---------------------------------------------------------------------
 
@@ -186,10 +187,24 @@ class Arm:
         self.sphere_in_environment = np.array(env, dtype=bool)  # (S,)
         # velocity columns that move each sphere (serial chain: joints up to its parent joint)
         self._sphere_cols = np.array([model.idx_vs[j] + model.nvs[j] if j > 0 else 0 for j in joints])
-        self._moving_joint_ids = [int(j) for j in np.unique(self.sphere_joint) if j > 0]
-        self._joint_poses = np.tile(np.eye(4), (model.njoints, 1, 1))  # reused buffer
-        self._pose_rows = np.tile(np.eye(4), (6, model.njoints, 1, 1))  # the same for kinematics_many (grown)
         self._tool_cols = int(model.idx_vs[self._tool_joint] + model.nvs[self._tool_joint])
+
+    def _bind_pinocchio_buffers(self) -> None:
+        """What each Pinocchio pass leaves in ``self.data``, read without a Python call per joint.
+
+        The placements of every joint (data.oMi) and of the tool frame (data.oMf) as (count, 12)
+        rows (:class:`_PlacementRows`) and the spatial Jacobian data.J (6, n) as live views of
+        Pinocchio's buffers when the binding hands views out (it refreshes nothing: ``self.data``
+        is never replaced, and a pass overwrites its buffers in place), else copied after each pass.
+        """
+        data = self.data
+        self._joint_rows = _PlacementRows(data.oMi, 0, self.model.njoints)
+        self._tool_rows = _PlacementRows(data.oMf, self._tool_id, 1)
+        self._tool_row = self._tool_rows.rows[0]  # (12,)
+        J = np.asarray(data.J)
+        self._J_live = None if J.flags.owndata else J.reshape(6, self.dof)
+        # kinematics_many's stacked copies of the rows (grown on demand)
+        self._joint_rows_many = np.empty((6, self.model.njoints, _PLACEMENT_WIDTH))
 
     # --- validation ------------------------------------------------------------------------
 
@@ -203,11 +218,10 @@ class Arm:
         """One Pinocchio pass: tool pose, tool Jacobian and its q-derivative, sphere centres and
         Jacobians, all in the world frame."""
         q = self.check_q(q)  # a new array: the snapshot owns it
-        poses = self._joint_poses
-        J_spatial, hessian, T_world_tool = self._pinocchio_pass(q, poses)
-        J_tool, dJ_tool_dq, centres, sphere_J = _arm_kernels.tool_and_spheres(
-            J_spatial, hessian, T_world_tool[:3, 3], self._tool_cols, poses, self.sphere_joint, self.sphere_local,
-            self._sphere_cols)
+        J_spatial, hessian = self._pinocchio_pass(q)
+        T_world_tool, J_tool, dJ_tool_dq, centres, sphere_J = _arm_kernels.tool_and_spheres(
+            J_spatial, hessian, self._tool_row, self._tool_cols, self._joint_rows.rows, self.sphere_joint,
+            self.sphere_local, self._sphere_cols)
         return ArmKinematics(q, T_world_tool, J_tool, dJ_tool_dq, centres, sphere_J, self.sphere_radii)
 
     def kinematics_many(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -223,35 +237,36 @@ class Arm:
         if not math.isfinite(sum(Q.ravel().tolist())):  # a sum is finite only if every entry is
             for row in Q:
                 self.check_q(row)  # the offending row's message (or an overflowing sum: fine)
-        if self._pose_rows.shape[0] < m:
-            self._pose_rows = np.tile(np.eye(4), (m, self.model.njoints, 1, 1))
-        poses = self._pose_rows[:m]
-        J_spatial, hessians, tool_points = np.empty((m, 6, n)), np.empty((m, n * n * 6)), np.empty((m, 3))
+        if self._joint_rows_many.shape[0] < m:
+            self._joint_rows_many = np.empty((m,) + self._joint_rows.rows.shape)
+        joint_rows = self._joint_rows_many[:m]
+        J_spatial, hessians = np.empty((m, 6, n)), np.empty((m, n * n * 6))
+        tool_rows = np.empty((m, _PLACEMENT_WIDTH))
         for k in range(m):
-            J_spatial[k], hessians[k], T_world_tool = self._pinocchio_pass(Q[k], poses[k])
-            tool_points[k] = T_world_tool[:3, 3]
+            J_spatial[k], hessians[k] = self._pinocchio_pass(Q[k])
+            joint_rows[k] = self._joint_rows.rows
+            tool_rows[k] = self._tool_row
         J_tool, dJ_tool_dq, centres, sphere_J = _arm_kernels.tool_and_spheres_many(
-            J_spatial, hessians, tool_points, self._tool_cols, poses, self.sphere_joint, self.sphere_local,
+            J_spatial, hessians, tool_rows, self._tool_cols, joint_rows, self.sphere_joint, self.sphere_local,
             self._sphere_cols)
         return Q, J_tool, dJ_tool_dq, centres, sphere_J
 
-    def _pinocchio_pass(self, q: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _pinocchio_pass(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pinocchio at a checked q: (J_spatial (6, n) WORLD convention, the tool joint's raw kinematic
-        Hessian buffer (n * n * 6,), T_world_tool (4, 4)); the moving joints' world poses into ``poses``."""
+        Hessian buffer (n * n * 6,)); the joints' and the tool's placement rows refreshed. J_spatial
+        may be a view of Pinocchio's buffer, valid until the next pass."""
         model, data = self.model, self.data
         # with q, this runs computeJointJacobians first (forward kinematics, the spatial Jacobian data.J)
         pin.computeJointKinematicHessians(model, data, q)
         pin.updateFramePlacement(model, data, self._tool_id)
         # (6, n) WORLD convention: [v at world origin; w]; the binding hands a 1-dof arm's back as (6,)
-        J_spatial = np.asarray(data.J).reshape(6, self.dof)
-        T_world_tool = data.oMf[self._tool_id].homogeneous
+        J_spatial = self._J_live if self._J_live is not None else np.asarray(data.J).reshape(6, self.dof)
         # Pinocchio's binding hands the Hessian tensor back with its buffer in (k, column, row)
         # order: d J_spatial[row, col] / dq_k (checked against finite differences by the tests).
         hessian = pin.getJointKinematicHessian(model, data, self._tool_joint, pin.WORLD)
-        oMi = data.oMi.tolist()  # one conversion: indexing the std::vector per joint costs more
-        for j in self._moving_joint_ids:
-            poses[j] = oMi[j].homogeneous
-        return J_spatial, np.ascontiguousarray(hessian).ravel(), T_world_tool
+        self._joint_rows.refresh()
+        self._tool_rows.refresh()
+        return J_spatial, np.ascontiguousarray(hessian).ravel()
 
     def frame_pose(self, q: np.ndarray, frame: str) -> np.ndarray:
         """T_world_frame (4x4) of any frame of the arm."""
@@ -289,6 +304,58 @@ class Arm:
         lo, hi = self.sampling_bounds()
         span = hi - lo
         return rng.uniform(lo + margin * span, hi - margin * span)
+
+
+_PLACEMENT_WIDTH = 12  # an SE3 placement row: rotation column by column (9), translation (3)
+
+
+class _PlacementRows:
+    """Some consecutive placements (SE3) of a Pinocchio data vector (data.oMi, data.oMf) as a
+    (count, 12) array of rows in SE3's memory layout: the rotation column by column (row[3 c + r] =
+    R[r, c]), then the translation (row[9:12]).
+
+    Pinocchio's binding hands each SE3's rotation and translation out as views of the data's own
+    memory, and the vector's elements lie evenly spaced (std::vector), so when the layout checked
+    here holds, ``rows`` is one read-only view over all of them, current after every pass at no
+    cost. On a build laid out otherwise ``rows`` is a copy, and :meth:`refresh` fills it per pass.
+    """
+
+    def __init__(self, placements: object, first: int, count: int) -> None:
+        self._placements, self._first, self._count = placements, first, count
+        live = _placement_view(placements, first, count)
+        self.live = live is not None
+        self.rows = live if live is not None else np.zeros((count, _PLACEMENT_WIDTH))
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Copy the placements into ``rows`` (nothing to do when ``rows`` is a live view)."""
+        if self.live:
+            return
+        for k in range(self._count):
+            M = self._placements[self._first + k]  # type: ignore[index]
+            self.rows[k, :9] = M.rotation.ravel(order="F")
+            self.rows[k, 9:] = M.translation
+
+
+def _placement_view(placements: object, first: int, count: int) -> np.ndarray | None:
+    """A read-only (count, 12) view of ``placements[first:first + count]`` in Pinocchio's memory,
+    or None unless every element's rotation (column-major, contiguous) and translation are views
+    lying where that layout puts them."""
+    item = np.dtype(float).itemsize
+    elements = [placements[first + k] for k in range(count)]  # type: ignore[index]
+    rotations, translations = [M.rotation for M in elements], [M.translation for M in elements]
+
+    def address(a: np.ndarray) -> int:
+        return int(a.__array_interface__["data"][0])
+
+    start = address(rotations[0])
+    step = address(rotations[1]) - start if count > 1 else _PLACEMENT_WIDTH * item
+    for k, (R, p) in enumerate(zip(rotations, translations, strict=True)):
+        if (R.flags.owndata or p.flags.owndata or R.dtype != float or p.dtype != float or R.strides != (item, 3 * item)
+                or p.strides != (item,) or address(R) != start + k * step or address(p) != address(R) + 9 * item):
+            return None
+    return np.lib.stride_tricks.as_strided(rotations[0], shape=(count, _PLACEMENT_WIDTH), strides=(step, item),
+                                           writeable=False)
 
 
 _GENERATED: dict[tuple[str, int, float, float, float], SphereModel] = {}
