@@ -203,8 +203,6 @@ class Arm:
         self._tool_row = self._tool_rows.rows[0]  # (12,)
         J = np.asarray(data.J)
         self._J_live = None if J.flags.owndata else J.reshape(6, self.dof)
-        # kinematics_many's stacked copies of the rows (grown on demand)
-        self._joint_rows_many = np.empty((6, self.model.njoints, _PLACEMENT_WIDTH))
 
     # --- validation ------------------------------------------------------------------------
 
@@ -228,7 +226,8 @@ class Arm:
         """The arrays of :meth:`kinematics` at every row of ``Q`` (m, n), stacked: (q (m, n), J_tool
         (m, 6, n), dJ_tool_dq (m, n, 6, n), sphere_centres (m, S, 3), sphere_jacobians (m, S, 3, n)),
         each row equal to that configuration's snapshot to the last bit. One Pinocchio pass per row,
-        then one compiled call for all rows (the controller's difference steps, hsc.control.stiffness)."""
+        each followed by the compiled post-processing into its row (the controller's difference steps,
+        hsc.control.stiffness)."""
         Q = np.array(Q, dtype=float)  # a new array: the result owns it
         if Q.ndim != 2 or Q.shape[1] != self.dof:
             raise InvalidConfiguration(f"configurations of arm {self.name!r} must be an (m, {self.dof}) array, "
@@ -237,18 +236,14 @@ class Arm:
         if not math.isfinite(sum(Q.ravel().tolist())):  # a sum is finite only if every entry is
             for row in Q:
                 self.check_q(row)  # the offending row's message (or an overflowing sum: fine)
-        if self._joint_rows_many.shape[0] < m:
-            self._joint_rows_many = np.empty((m,) + self._joint_rows.rows.shape)
-        joint_rows = self._joint_rows_many[:m]
-        J_spatial, hessians = np.empty((m, 6, n)), np.empty((m, n * n * 6))
-        tool_rows = np.empty((m, _PLACEMENT_WIDTH))
+        S = self.sphere_local.shape[0]
+        J_tool, dJ_tool_dq = np.zeros((m, 6, n)), np.zeros((m, n, 6, n))
+        centres, sphere_J = np.empty((m, S, 3)), np.zeros((m, S, 3, n))
         for k in range(m):
-            J_spatial[k], hessians[k] = self._pinocchio_pass(Q[k])
-            joint_rows[k] = self._joint_rows.rows
-            tool_rows[k] = self._tool_row
-        J_tool, dJ_tool_dq, centres, sphere_J = _arm_kernels.tool_and_spheres_many(
-            J_spatial, hessians, tool_rows, self._tool_cols, joint_rows, self.sphere_joint, self.sphere_local,
-            self._sphere_cols)
+            J_spatial, hessian = self._pinocchio_pass(Q[k])
+            _arm_kernels.tool_and_spheres_into(J_spatial, hessian, self._tool_row, self._tool_cols,
+                                               self._joint_rows.rows, self.sphere_joint, self.sphere_local,
+                                               self._sphere_cols, J_tool[k], dJ_tool_dq[k], centres[k], sphere_J[k])
         return Q, J_tool, dJ_tool_dq, centres, sphere_J
 
     def _pinocchio_pass(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
