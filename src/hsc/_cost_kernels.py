@@ -313,6 +313,12 @@ def constraint_cost(snap_a, snap_b, data_a, data_b, obstacles, plan, shapes, a_o
 
 
 @_jit
+def grad_a(snap_a, snap_b, data_a, data_b, obstacles, plan, shapes):
+    """dH/dq_a of :func:`constraint_cost` with ``a_only``, alone (one array to box, not six results)."""
+    return constraint_cost(snap_a, snap_b, data_a, data_b, obstacles, plan, shapes, True)[1]
+
+
+@_jit
 def grad_a_many(snaps_a, snap_b, data_a, data_b, obstacles, plan, shapes):
     """dH/dq_a (m, n_a) of :func:`constraint_cost` with ``a_only`` at m snapshots of arm A, stacked
     (q, J_tool, dJ_tool_dq, sphere_centres, sphere_jacobians along a first axis), B's fixed."""

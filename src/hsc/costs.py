@@ -424,7 +424,9 @@ class ConstraintCost:
         kin_a = self.arm_a.kinematics(q_a)
         if self._others:
             return self.evaluate(kin_a, kin_b).grad_a
-        return self._fused(kin_a, kin_b, True)[1]
+        plan = self._plan
+        return _cost_kernels.grad_a(self._snapshot(kin_a), self._snapshot(kin_b), plan.data[0], plan.data[1],
+                                    plan.obstacles, plan.plan, plan.shapes)
 
     def grad_a_at_many(self, Q_a: np.ndarray, kin_b: ArmKinematics) -> np.ndarray:
         """dH/dq_a (m, n_a) at each row of ``Q_a`` (m, n_a), arm B at its snapshot ``kin_b``: row k is
@@ -438,19 +440,19 @@ class ConstraintCost:
         plan = self._plan
         return _cost_kernels.grad_a_many(
             self.arm_a.kinematics_many(Q_a),
-            (kin_b.q, kin_b.J_tool, kin_b.dJ_tool_dq, kin_b.sphere_centres, kin_b.sphere_jacobians),
-            plan.data[0], plan.data[1], plan.obstacles, plan.plan, plan.shapes)
+            self._snapshot(kin_b), plan.data[0], plan.data[1], plan.obstacles, plan.plan, plan.shapes)
 
-    def _fused(self, kin_a: ArmKinematics, kin_b: ArmKinematics, a_only: bool = False) -> tuple:
+    def _fused(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> tuple:
+        """The compiled call: (H, dH/dq_a, dH/dq_b, per-term values, margins, violation flags)."""
         plan = self._plan
-        snap_a = (kin_a.q, kin_a.J_tool, kin_a.dJ_tool_dq, kin_a.sphere_centres, kin_a.sphere_jacobians)
-        snap_b = (kin_b.q, kin_b.J_tool, kin_b.dJ_tool_dq, kin_b.sphere_centres, kin_b.sphere_jacobians)
-        if a_only:
-            return _cost_kernels.constraint_cost(snap_a, snap_b, plan.data[0], plan.data[1], plan.obstacles,
-                                                 plan.plan, plan.shapes, True)
         # a_only left out: the kernel is compiled with it constant (its default), not as a runtime flag
-        return _cost_kernels.constraint_cost(snap_a, snap_b, plan.data[0], plan.data[1], plan.obstacles, plan.plan,
-                                             plan.shapes)
+        return _cost_kernels.constraint_cost(self._snapshot(kin_a), self._snapshot(kin_b), plan.data[0], plan.data[1],
+                                             plan.obstacles, plan.plan, plan.shapes)
+
+    @staticmethod
+    def _snapshot(kin: ArmKinematics) -> tuple[np.ndarray, ...]:
+        """A snapshot's arrays in the order the kernels take them."""
+        return (kin.q, kin.J_tool, kin.dJ_tool_dq, kin.sphere_centres, kin.sphere_jacobians)
 
     def _checked(self, term: CostTerm, kin_a: ArmKinematics, kin_b: ArmKinematics) -> TermValue:
         """A term's result with its shapes and finiteness checked (a clear error, never a NaN H)."""
