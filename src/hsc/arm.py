@@ -193,13 +193,14 @@ class Arm:
         """What each Pinocchio pass leaves in ``self.data``, read without a Python call per joint.
 
         The placements of every joint (data.oMi) and of the tool frame (data.oMf) as (count, 12)
-        rows (:class:`_PlacementRows`) and the spatial Jacobian data.J (6, n) as live views of
-        Pinocchio's buffers when the binding hands views out (it refreshes nothing: ``self.data``
-        is never replaced, and a pass overwrites its buffers in place), else copied after each pass.
+        rows (:class:`_PlacementRows`) and the spatial Jacobian data.J (6, n) are views of
+        Pinocchio's own buffers when the binding hands views out, else copied after each pass. A
+        view needs no copying: a pass overwrites those buffers in place. The views do not keep
+        ``self.data`` alive; the arm does, and never replaces it.
         """
         data = self.data
-        self._joint_rows = _PlacementRows(data.oMi, 0, self.model.njoints)
-        self._tool_rows = _PlacementRows(data.oMf, self._tool_id, 1)
+        self._joint_rows = _PlacementRows(data, "oMi", 0, self.model.njoints)
+        self._tool_rows = _PlacementRows(data, "oMf", self._tool_id, 1)
         self._tool_row = self._tool_rows.rows[0]  # (12,)
         J = np.asarray(data.J)
         self._J_live = None if J.flags.owndata else J.reshape(6, self.dof)
@@ -315,9 +316,9 @@ class _PlacementRows:
     cost. On a build laid out otherwise ``rows`` is a copy, and :meth:`refresh` fills it per pass.
     """
 
-    def __init__(self, placements: object, first: int, count: int) -> None:
-        self._placements, self._first, self._count = placements, first, count
-        live = _placement_view(placements, first, count)
+    def __init__(self, data: pin.Data, vector: str, first: int, count: int) -> None:
+        self._data, self._vector, self._first, self._count = data, vector, first, count
+        live = _placement_view(getattr(data, vector), first, count)
         self.live = live is not None
         self.rows = live if live is not None else np.zeros((count, _PLACEMENT_WIDTH))
         self.refresh()
@@ -326,8 +327,9 @@ class _PlacementRows:
         """Copy the placements into ``rows`` (nothing to do when ``rows`` is a live view)."""
         if self.live:
             return
+        placements = getattr(self._data, self._vector)
         for k in range(self._count):
-            M = self._placements[self._first + k]  # type: ignore[index]
+            M = placements[self._first + k]
             self.rows[k, :9] = M.rotation.ravel(order="F")
             self.rows[k, 9:] = M.translation
 
