@@ -389,9 +389,10 @@ def test_compiled_potential_energy_matches_numpy() -> None:
             assert device.potential_energy() == pytest.approx(expected, rel=1e-12, abs=1e-15)
 
 
-def test_coupling_hands_out_copies_and_commit_adopts_the_new_state() -> None:
-    """The device owns its state: a coupled kernel writes into copies, and only commit_coupling
-    moves the device (and its clock)."""
+def test_coupling_is_the_device_state_and_the_clock_moves_on_separately() -> None:
+    """A compiled coupling gets the device's own state and parameters (written in place by the
+    kernel, only on success: hsc.operator.hand tests that), the substeps and the clock;
+    advance_clock moves only the clock."""
     from hsc.devices import _master_dynamics_kernel as mk
 
     device = MasterDevice()
@@ -403,20 +404,10 @@ def test_coupling_hands_out_copies_and_commit_adopts_the_new_state() -> None:
     assert coupled.params[mk.P_LOCK_MASK + 1] == 1.0 and coupled.params[mk.P_ANY_LOCK] == 1.0
     np.testing.assert_array_equal(coupled.state[mk.X_POSITION:mk.X_POSITION + 3], [0.01, 0.0, 0.0])
     coupled.state[mk.X_POSITION] = 0.02
-    coupled.params[mk.P_CAP] = 0.0
-    np.testing.assert_array_equal(device.position, [0.01, 0.0, 0.0])  # nothing moved
-    assert device.step(np.array([100.0, 0, 0, 0, 0, 0]), np.zeros(6)).rendered_wrench[0] == 10.0
-    t0 = device.time
-    new = coupled.state.copy()
-    new[mk.X_TWIST:mk.X_TWIST + 3] = [0.0, 0.0, 0.1]
-    device.commit_coupling(new, 0.005)
-    np.testing.assert_array_equal(device.position, [0.02, 0.0, 0.0])
+    coupled.state[mk.X_TWIST + 2] = 0.1
+    np.testing.assert_array_equal(device.position, [0.02, 0.0, 0.0])  # the state written in place is the device's
     np.testing.assert_array_equal(device.twist, [0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
+    t0 = device.time
+    device.advance_clock(0.005)
     assert device.time == pytest.approx(t0 + 0.005)
-    new[mk.X_POSITION] = 0.03  # the device kept its own copy
-    assert device.position[0] == 0.02
-    with pytest.raises(InvalidConfiguration, match="coupled device state"):
-        device.commit_coupling(np.full(mk.STATE_SIZE, math.nan), 0.001)
-    with pytest.raises(InvalidConfiguration, match="coupled device state"):
-        device.commit_coupling(np.zeros(12), 0.001)
-    assert device.position[0] == 0.02
+    np.testing.assert_array_equal(device.position, [0.02, 0.0, 0.0])

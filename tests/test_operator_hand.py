@@ -17,6 +17,7 @@ from hsc.devices.master_dynamics import kernel_so3_exp as so3_exp
 from hsc.devices.master_dynamics import kernel_so3_log as so3_log
 from hsc.operator.hand import LOCK_RELAX_TIME, NEUROMUSCULAR_BANDWIDTH, Hand
 from hsc.operator.subject import sample_subject
+from hsc.tank import EnergyTank
 
 DT = 1e-3  # [s]
 
@@ -141,5 +142,23 @@ def test_hand_drive_equals_the_step_by_step_coupling() -> None:
         hands[1].drive(devices[1], np.array([np.nan, 0, 0, 0, 0, 0]), ticks, dt)
     np.testing.assert_array_equal(devices[1].pose, before[0])
     np.testing.assert_array_equal(hands[1].x_e, before[1])
+
+
+def test_hand_drive_diverging_mid_period_leaves_hand_device_and_tank_as_they_were() -> None:
+    """The compiled drive writes the device's own state (MasterDevice.coupling): a period that
+    diverges after some good ticks must leave handle, clock, hand and tank untouched."""
+    device = MasterDevice()
+    device.reset(position=[0.01, -0.02, 0.0], twist=[0.01, 0.0, 0.0, 0.0, 0.0, 0.1])
+    hand = Hand(sample_subject(0, 0), np.random.default_rng(0))
+    hand.reset(device.position, device.rotation)
+    tank = EnergyTank()
+    hand.drive(device, np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 10, DT, tank=tank)
+    hand.command(np.array([3e8, 0.0, 0.0, 0.0, 0.0, 0.0]))  # [m/s] the handle diverges within a few ticks
+    before = (device.pose, device.twist, device.time, hand.x_e, hand.v_e, hand.time, tank.state_vector().copy())
+    with pytest.raises(hsc.InvalidConfiguration, match=r"diverged at tick [1-9] of 10"):
+        hand.drive(device, np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 10, DT, tank=tank)
+    after = (device.pose, device.twist, device.time, hand.x_e, hand.v_e, hand.time, tank.state_vector())
+    for was, now in zip(before, after, strict=True):
+        np.testing.assert_array_equal(now, was)
 
 

@@ -32,9 +32,9 @@ power evaluated at ``u1`` this gives the discrete passivity inequality
 ``KE1 - KE0 <= h (f_m + f_h)^T u1`` exactly (in free space). A step longer than the walls' and
 locks' stability bound is split into equal substeps. The substep loop runs compiled
 (:mod:`hsc.devices._master_dynamics_kernel`, which declares the state and parameter layouts); the
-NumPy helpers below (walls, locks) evaluate the same expressions for the state queries. The device
-owns its state: a compiled hand coupled to it gets copies (:meth:`MasterDevice.coupling`) and hands
-the new state back (:meth:`MasterDevice.commit_coupling`). Limits: the device's
+NumPy helpers below (walls, locks) evaluate the same expressions for the state queries. A compiled
+hand coupled to the device (:meth:`MasterDevice.coupling`) updates the device's state in place, and
+only when all its steps succeeded. Limits: the device's
 :class:`~hsc.devices.profiles.DeviceProfile`; its HapticDevice seam: :mod:`hsc.devices.sim_master`.
 """
 
@@ -106,11 +106,11 @@ def kernel_so3_log(R: np.ndarray) -> np.ndarray:
 
 
 class KernelCoupling(NamedTuple):
-    """Copies of a device's kernel state for compiled code coupling a hand to eq 2 (layouts in
-    hsc.devices._master_dynamics_kernel): it may overwrite ``state`` and hands it back."""
+    """A device's kernel state for compiled code coupling a hand to eq 2 (layouts in
+    hsc.devices._master_dynamics_kernel): the device's own arrays (:meth:`MasterDevice.coupling`)."""
 
-    state: np.ndarray  # (STATE_SIZE,)
-    params: np.ndarray  # (PRM_SIZE,) locks, walls, caps
+    state: np.ndarray  # (STATE_SIZE,) written in place, only after every step succeeded
+    params: np.ndarray  # (PRM_SIZE,) locks, walls, caps; read only
     n_sub: int  # substeps per device step of dt
     h: float  # [s] substep length
     time: float  # [s] the device clock
@@ -310,6 +310,8 @@ class MasterDevice:
 
     def locks_are(self, mask: np.ndarray) -> bool:
         """Whether exactly the axes of ``mask`` (6,) bool are locked (no copy of the mask)."""
+        if type(mask) is np.ndarray and mask.dtype == np.bool_ and mask.shape == (6,):
+            return mask.tolist() == self._lock_mask.tolist()  # cheaper than array_equal on 6 entries
         return bool(np.array_equal(mask, self._lock_mask))
 
     def locking_wrench(self) -> np.ndarray:
@@ -422,19 +424,17 @@ class MasterDevice:
 
     # ----------------------------------------------------------------- compiled couplings
     def coupling(self, dt: float) -> KernelCoupling:
-        """Copies of the state and parameters and the substeps of a step of ``dt`` [s], for a compiled
-        hand coupled to the device (hsc.operator.hand.Hand.drive); :meth:`commit_coupling` adopts its result."""
+        """The device's own state and parameter vectors (no copies: this runs every control period)
+        and the substeps of a step of ``dt`` [s], for a compiled hand coupled to the device
+        (hsc.operator.hand.Hand.drive). The compiled code must write ``state`` only once all its
+        steps succeeded (so a failure leaves the device as it was) and never write ``params``;
+        :meth:`advance_clock` then moves the device clock on."""
         n_sub, h = self.substeps(dt)
-        return KernelCoupling(self._x.copy(), self._prm.copy(), n_sub, h, self.time)
+        return KernelCoupling(self._x, self._prm, n_sub, h, self.time)
 
-    def commit_coupling(self, state: np.ndarray, elapsed: float) -> None:
-        """Adopt the state (STATE_SIZE,) a compiled coupling computed from :meth:`coupling` and move
-        the device clock on by ``elapsed`` [s] (the coupling's ticks times dt)."""
-        state = np.asarray(state, dtype=float)
-        if state.shape != (_mk.STATE_SIZE,) or not math.isfinite(float(state.sum())):
-            raise InvalidConfiguration(f"a coupled device state must be {_mk.STATE_SIZE} finite numbers, "
-                                       f"got {state!r}")
-        self._x = state.copy()
+    def advance_clock(self, elapsed: float) -> None:
+        """Move the device clock on by ``elapsed`` [s], the time a compiled coupling
+        (:meth:`coupling`) has just integrated."""
         self.time += float(elapsed)
 
     def substeps(self, dt: float) -> tuple[int, float]:

@@ -136,10 +136,9 @@ class Hand:
         if isinstance(ticks, bool) or not isinstance(ticks, int) or ticks < 1:
             raise InvalidConfiguration(f"ticks must be an int >= 1, got {ticks!r}")
         f_m = np.asarray(f_m, dtype=float)
-        # the sum is non-finite iff an entry is (or the entries are absurdly large): one cheap check
-        if f_m.shape != (6,) or not math.isfinite(float(f_m.sum())):
+        if f_m.shape != (6,):
             raise InvalidConfiguration(f"f_m must be a finite (6,) wrench, got {f_m!r}")
-        coupled = device.coupling(dt)
+        coupled = device.coupling(dt)  # the device's own state: the kernel writes it only on success
         start = coupled.time if t0 is None else float(t0)
         if tank is None:
             ts, tp = _NO_TANK_STATE, _NO_TANK_PARAMS  # a disabled tank: accounts into scratch, never scales
@@ -148,22 +147,26 @@ class Hand:
         out = _hk.drive_device(self._hs, self._hp, coupled.state, coupled.params, f_m, start, float(fade_from),
                                float(fade_time), float(dt), ticks, coupled.n_sub, coupled.h, ts, tp)
         if out[_hk.D_STATUS] != 0:
+            # the kernel refuses a non-finite cue at the first tick (the device step's input check)
+            if not np.all(np.isfinite(f_m)):
+                raise InvalidConfiguration(f"f_m must be a finite (6,) wrench, got {f_m!r}")
             raise InvalidConfiguration(f"master state diverged at tick {int(out[_hk.D_TICK])} of {ticks} "
                                        "(hand-device coupling); state left unchanged")
-        device.commit_coupling(coupled.state, ticks * dt)
+        device.advance_clock(ticks * dt)
         means = out[:_hk.D_WORK] / ticks
+        result = out.tolist()
         if tank is None:
-            return HandDrive(means[_hk.D_FH:_hk.D_FH + 6], means[_hk.D_FM:_hk.D_FM + 6], float(out[_hk.D_WORK]),
-                             float(out[_hk.D_CUE_WORK]))
-        level, dissipated, drawn, withheld = ts[_TANK_FIELDS].tolist()
-        return HandDrive(means[_hk.D_FH:_hk.D_FH + 6], means[_hk.D_FM:_hk.D_FM + 6], float(out[_hk.D_WORK]),
-                         float(out[_hk.D_CUE_WORK]), level, dissipated, drawn, withheld, float(out[_hk.D_SCALE]))
+            return HandDrive(means[_hk.D_FH:_hk.D_FH + 6], means[_hk.D_FM:_hk.D_FM + 6], result[_hk.D_WORK],
+                             result[_hk.D_CUE_WORK])
+        level = ts.tolist()
+        return HandDrive(means[_hk.D_FH:_hk.D_FH + 6], means[_hk.D_FM:_hk.D_FM + 6], result[_hk.D_WORK],
+                         result[_hk.D_CUE_WORK], level[_tank.T_LEVEL], level[_tank.T_DISSIPATED],
+                         level[_tank.T_DRAWN], level[_tank.T_WITHHELD], result[_hk.D_SCALE])
 
 
 _NO_TANK = TankParams(enabled=False)
 _NO_TANK_PARAMS = _NO_TANK.kernel_params()
 _NO_TANK_STATE = _NO_TANK.initial_state()  # scratch (its sums are never read)
-_TANK_FIELDS = np.array([_tank.T_LEVEL, _tank.T_DISSIPATED, _tank.T_DRAWN, _tank.T_WITHHELD])
 
 
 class HandDrive(NamedTuple):
