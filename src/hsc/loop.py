@@ -330,26 +330,31 @@ class TickLog:
         self._widths = {"u_m": 6, "f_cmd": 6}
         for key, _ in self._terms:
             self.rows[key] = []
+        # the columns' append methods, looked up once (add runs every tick)
+        self._base_appends = tuple(self.rows[key].append for key in self.BASE)
+        self._term_appends = tuple((self.rows[key].append, name) for key, name in self._terms)
 
     def add(self, record: TickRecord, **extra: Any) -> None:
-        rows, command = self.rows, record.command
+        command = record.command
         cost = command.cost
         assert cost is not None
-        rows["t"].append(record.t)
-        rows["q_a"].append(record.joints_a.position)
-        rows["q_b"].append(record.joints_b.position)
-        rows["u_m"].append(record.u_m)
-        rows["f_cmd"].append(record.wrench)
-        rows["qdot_a_cmd"].append(record.qdot_a)
-        rows["qdot_b_cmd"].append(record.qdot_b)
-        rows["H"].append(cost.value)
-        rows["d_min"].append(cost.margins.get("collision_ab", float("inf")))  # inf: no h_C term
-        rows["mode"].append(command.mode.value)
-        rows["status"].append(int(command.status))
-        rows["device_lost"].append(record.device_lost)
+        t, q_a, q_b, u_m, f_cmd, qdot_a, qdot_b, H, d_min, mode, status, device_lost = self._base_appends
+        t(record.t)
+        q_a(record.joints_a.position)
+        q_b(record.joints_b.position)
+        u_m(record.u_m)
+        f_cmd(record.wrench)
+        qdot_a(record.qdot_a)
+        qdot_b(record.qdot_b)
+        H(cost.value)
+        d_min(cost.margins.get("collision_ab", math.inf))  # inf: no h_C term
+        mode(command.mode.value)
+        status(int(command.status))
+        device_lost(record.device_lost)
         terms = cost.terms
-        for key, name in self._terms:
-            rows[key].append(terms[name])
+        for append, name in self._term_appends:
+            append(terms[name])
+        rows = self.rows
         for key, value in extra.items():
             rows[key].append(value)
 

@@ -124,6 +124,7 @@ class SimulatedOperator:
         if not (math.isfinite(control_dt) and control_dt > 0):
             raise InvalidParameter(f"control_dt must be > 0 [s], got {control_dt!r}")
         self.control_dt = float(control_dt)
+        self._cue_lag = 1.0 - math.exp(-self.control_dt / CUE_REACTION_TIME)  # [-] per control period (feel)
         self._noise_seed = noise_seed
         self.interface = InterfaceInversion(R_world_master)
         self.force_fade_in = float(force_fade_in)
@@ -132,6 +133,9 @@ class SimulatedOperator:
         self.delay_ticks = max(0, round(subject.visual_delay / self.control_dt))
         self.plan_every = max(1, round(PLAN_PERIOD / self.control_dt))  # control ticks per decision
         self.plan_dt = self.plan_every * self.control_dt  # [s]
+        # motor noise per decision: n <- a n + sqrt(1 - a^2) w, a = exp(-plan_dt / NOISE_CORRELATION_TIME)
+        a = math.exp(-self.plan_dt / NOISE_CORRELATION_TIME)
+        self._noise_memory = (a, math.sqrt(1.0 - a * a))
         self.comfort_radius = subject.comfort_fraction * self.device_profile.workspace_radius  # [m]
         self.comfort_angle = subject.comfort_fraction * self.device_profile.rotation_limit  # [rad]
         self.clutch = Clutch(self.comfort_radius, self.comfort_angle, self.force_fade_in)
@@ -211,8 +215,7 @@ class SimulatedOperator:
     def feel(self, wrench: np.ndarray) -> None:
         """The cue (6,) [N, N m] in W the device rendered over the last control period; the
         operator registers it with the lag CUE_REACTION_TIME."""
-        a = 1.0 - math.exp(-self.control_dt / CUE_REACTION_TIME)
-        self._felt_cue = self._felt_cue + a * (np.asarray(wrench, dtype=float) - self._felt_cue)
+        self._felt_cue = self._felt_cue + self._cue_lag * (np.asarray(wrench, dtype=float) - self._felt_cue)
 
     def delayed_percept(self) -> Percept | None:
         """The percept the operator acts on (``visual_delay`` old), None during the reaction time."""
@@ -254,8 +257,8 @@ class SimulatedOperator:
         self._plan_ticks += 1
         if (self._plan_ticks - 1) % self.plan_every:
             return
-        a = math.exp(-self.plan_dt / NOISE_CORRELATION_TIME)
-        self._noise = a * self._noise + math.sqrt(1.0 - a * a) * self._rng.standard_normal(6)
+        a, b = self._noise_memory
+        self._noise = a * self._noise + b * self._rng.standard_normal(6)
         now = self._buffer[-1].t if self._buffer else 0.0  # [s] time of the latest perceive()
         task, clutch = self.task, self.clutch
         task.now = now

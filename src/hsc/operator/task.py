@@ -73,11 +73,12 @@ def desired_rotation(R_world_gripper: np.ndarray, R_world_cube: np.ndarray,
     world; default DOWN) and its x axis (finger opening) on the cube face normal, projected
     across the approach axis, nearest to the current x axis."""
     z = DOWN if approach_axis is None else approach_axis
-    zx, zy, zz = float(z[0]), float(z[1]), float(z[2])
-    x_g = R_world_gripper[:, 0]
+    zx, zy, zz = z.tolist()  # plain floats: this runs at every decision
+    g0, g1, g2 = R_world_gripper[:, 0].tolist()
+    cube = R_world_cube.tolist()
     best, best_dot = None, -math.inf
     for k in range(3):
-        a0, a1, a2 = float(R_world_cube[0, k]), float(R_world_cube[1, k]), float(R_world_cube[2, k])
+        a0, a1, a2 = cube[0][k], cube[1][k], cube[2][k]
         along = a0 * zx + a1 * zy + a2 * zz
         a0, a1, a2 = a0 - along * zx, a1 - along * zy, a2 - along * zz  # part across the approach axis
         n = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
@@ -85,7 +86,7 @@ def desired_rotation(R_world_gripper: np.ndarray, R_world_cube: np.ndarray,
             continue
         for sign in (1.0, -1.0):
             c = (sign * a0 / n, sign * a1 / n, sign * a2 / n)
-            dot = c[0] * float(x_g[0]) + c[1] * float(x_g[1]) + c[2] * float(x_g[2])
+            dot = c[0] * g0 + c[1] * g1 + c[2] * g2
             if dot > best_dot:
                 best, best_dot = c, dot
     assert best is not None
