@@ -265,12 +265,12 @@ def run_trial(condition: str | Condition, subject: int = 0, seed: int = 0, *, sy
         T_tcp = command.T_world_tool_a
         p_cam = command.T_world_tool_b[:3, 3]
         step = T_tcp[:3, 3] - p_tcp_prev
-        path_length += math.sqrt(float(step @ step))
+        path_length += math.sqrt(float(step.dot(step)))  # ndarray.dot: @ without the ufunc dispatch
         moved = p_cam - p_cam_prev
-        speed_b = math.sqrt(float(moved @ moved)) / rates.control_dt if len(log) else 0.0
+        speed_b = math.sqrt(float(moved.dot(moved))) / rates.control_dt if len(log) else 0.0
         p_tcp_prev, p_cam_prev = T_tcp[:3, 3], p_cam
         min_distance = min(min_distance, command.cost.margins["collision_ab"])
-        if first_motion is None and math.sqrt(float(command.qdot_a @ command.qdot_a)) > FIRST_MOTION_THRESHOLD:
+        if first_motion is None and math.sqrt(float(command.qdot_a.dot(command.qdot_a))) > FIRST_MOTION_THRESHOLD:
             first_motion = t
         kinetic, potential = device.kinetic_energy(), device.potential_energy()
         monitor.update(t, kinetic + potential + command.cost.value)

@@ -249,7 +249,7 @@ class MasterDevice:
     def kinetic_energy(self) -> float:
         """p_m^T M_m^-1 p_m / 2 = u^T M_m u / 2 [J] (first term of eq 18; M_m diagonal)."""
         u = self._u
-        return 0.5 * float((u * self._M) @ u)
+        return 0.5 * float((u * self._M).dot(u))  # ndarray.dot: @ without the ufunc dispatch
 
     def potential_energy(self) -> float:
         """Energy [J] stored in the walls and lock springs (rotational lock: small-angle):

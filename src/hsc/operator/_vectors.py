@@ -10,4 +10,4 @@ import numpy as np
 
 def norm(v: np.ndarray) -> float:
     """Euclidean norm of a small 1-D vector (np.linalg.norm costs more than the arithmetic here)."""
-    return math.sqrt(float(v @ v))
+    return math.sqrt(float(v.dot(v)))  # ndarray.dot: the BLAS call of @ without the ufunc dispatch

@@ -76,8 +76,8 @@ class Clutch:
         """Whether a released operator clutches now: the handle is beyond the comfort radius (or angle)
         and the wanted handle twist ``u_handle`` (6,) [m/s, rad/s, W] pushes it further out."""
         x, rv = position, rotation_vector
-        out_t = _norm(x) > self.comfort_radius and float(x @ u_handle[:3]) > 0.0
-        out_r = _norm(rv) > self.comfort_angle and float(rv @ u_handle[3:]) > 0.0
+        out_t = _norm(x) > self.comfort_radius and float(x.dot(u_handle[:3])) > 0.0
+        out_r = _norm(rv) > self.comfort_angle and float(rv.dot(u_handle[3:])) > 0.0
         return out_t or out_r
 
     def engage(self, hand: Hand, u_handle: np.ndarray, felt: np.ndarray, t: float) -> None:

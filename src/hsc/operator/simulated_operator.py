@@ -236,7 +236,7 @@ class SimulatedOperator:
             # lifting, the operator only pulls the handle's v_z: the approach direction n1 of eq 11,
             # or straight up once the gripper reports the cube held (the translation fallback)
             G, M = G * _V_Z, None
-        return G, (M if M is not None else least_squares_map(G)) @ u_gripper
+        return G, (M if M is not None else least_squares_map(G)).dot(u_gripper)
 
     def interface_map(self, command: Command, seen: Percept) -> np.ndarray:
         """G (6, 6): gripper twist in world axes per master twist, the map ``command`` published
@@ -276,7 +276,7 @@ class SimulatedOperator:
             self.hand.command(np.zeros(6))
             return
         G, u_handle = self._aim(command, seen, goal, orient)
-        if task.blocked(seen, goal, G @ u_handle, clutch.engaged):  # now backing off: aim at the new goal
+        if task.blocked(seen, goal, G.dot(u_handle), clutch.engaged):  # now backing off: aim at the new goal
             goal, orient = task.goal_and_orientation(seen)
             G, u_handle = self._aim(command, seen, goal, orient)
         noise = self._noise if self._noise_scale is None else self._noise * self._noise_scale
@@ -291,7 +291,7 @@ class SimulatedOperator:
             u_handle = u_handle + (c * min(1.0, max(0.0, reach))) * self._felt_cue * _CUE_AXIS_SCALE
         if self._crosstalk is not None:  # the hand turns the handle while translating it
             u_handle = u_handle.copy()
-            u_handle[3:] += self._crosstalk @ u_handle[:3]
+            u_handle[3:] += self._crosstalk.dot(u_handle[:3])
         self.wanted_handle_twist = u_handle
         if not clutch.engaged and clutch.wants_to_engage(device.position, device.rotation_vector, u_handle):
             clutch.engage(self.hand, u_handle, command.master_force, now)

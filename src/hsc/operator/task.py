@@ -252,7 +252,7 @@ class GraspTask:
         if bias == 0.0:
             return p_cube
         offset = (p_cube if p_target is None else p_target) - p_gripper
-        distance = math.sqrt(float(offset @ offset))
+        distance = math.sqrt(float(offset.dot(offset)))
         axis = self.line_of_sight
         if axis is None:
             horizontal = math.hypot(float(offset[0]), float(offset[1]))
@@ -280,7 +280,7 @@ class GraspTask:
             return False
         commanded = ref[3]  # [m] gripper motion toward the goal commanded since the window began
         if not clutched and distance > 0.0:
-            toward = float(u_expected[:3] @ offset) / distance  # [m/s] commanded speed toward the goal
+            toward = float(u_expected[:3].dot(offset)) / distance  # [m/s] commanded speed toward the goal
             commanded += max(0.0, toward) * self.decision_period
             self._progress = (ref[0], ref[1], ref[2], commanded)
         if (seen.t - ref[0] < STUCK_TIME or commanded < STUCK_EXPECTED
