@@ -411,3 +411,21 @@ def test_coupling_is_the_device_state_and_the_clock_moves_on_separately() -> Non
     device.advance_clock(0.005)
     assert device.time == pytest.approx(t0 + 0.005)
     np.testing.assert_array_equal(device.position, [0.02, 0.0, 0.0])
+
+
+def test_locks_are_compares_every_axis_of_any_mask() -> None:
+    """locks_are: True exactly for the locked axes, for a bool array (the per-tick fast path) and for
+    other masks (lists, ints, other shapes: the general comparison)."""
+    device = MasterDevice()
+    locked = np.array([False, True, False, True, True, False])
+    assert device.locks_are(np.zeros(6, dtype=bool)) and device.locks_are([False] * 6)
+    device.lock_axes(locked)
+    assert device.locks_are(locked.copy()) and device.locks_are(locked.tolist())
+    assert device.locks_are(locked.astype(int))
+    for axis in range(6):
+        other = locked.copy()
+        other[axis] = not other[axis]
+        assert not device.locks_are(other), axis
+    assert not device.locks_are(np.zeros(7, dtype=bool)) and not device.locks_are(np.zeros(6, dtype=bool))
+    device.unlock()
+    assert device.locks_are(np.zeros(6, dtype=bool)) and not device.locks_are(locked)
