@@ -16,7 +16,8 @@ Layouts (flat float arrays):
   tremor amplitude [m], number of tremor components n, then omega (3 n,) [rad/s] and phase
   (3 n,) [rad], both row-major (axis, component);
 - device state and parameters: the layouts of :mod:`hsc.devices._master_dynamics_kernel` (``X_*``,
-  ``P_*``); the device hands out copies and adopts the new state (``MasterDevice.coupling``);
+  ``P_*``); the device hands out its own state (``MasterDevice.coupling``), which :func:`drive_device`
+  writes only once every tick succeeded;
 - tank state and parameters: the layouts of :mod:`hsc.tank`.
 """
 
