@@ -17,7 +17,7 @@ from hsc.devices.master_dynamics import kernel_so3_exp as so3_exp
 from hsc.devices.master_dynamics import kernel_so3_log as so3_log
 from hsc.operator.hand import LOCK_RELAX_TIME, NEUROMUSCULAR_BANDWIDTH, Hand
 from hsc.operator.subject import sample_subject
-from hsc.tank import EnergyTank
+from hsc.tank import EnergyTank, TankParams
 
 DT = 1e-3  # [s]
 
@@ -162,3 +162,20 @@ def test_hand_drive_diverging_mid_period_leaves_hand_device_and_tank_as_they_wer
         np.testing.assert_array_equal(now, was)
 
 
+
+
+def test_hand_drive_reports_the_tank_as_it_ends_the_period() -> None:
+    """HandDrive's tank fields are the tank's level, credit, draw and withheld work after the
+    period and its smallest scale (here a strong cue into a nearly empty tank, so all differ)."""
+    device = MasterDevice()
+    hand = Hand(sample_subject(0, 0), np.random.default_rng(0))
+    hand.reset(device.position, device.rotation)
+    tank = EnergyTank(TankParams(initial=0.01))
+    hand.command(np.array([0.2, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    for _ in range(5):
+        tank.start_period()
+        held = hand.drive(device, np.array([4.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 10, DT, tank=tank)
+    assert (held.tank_energy, held.tank_dissipated, held.tank_drawn, held.tank_withheld) == (
+        tank.energy, tank.dissipated, tank.drawn, tank.withheld)
+    assert held.tank_scale == tank.min_scale
+    assert len({held.tank_energy, held.tank_dissipated, held.tank_drawn, held.tank_withheld}) == 4
