@@ -146,3 +146,24 @@ def test_hold_device_with_the_seams_cue_and_locks_equals_a_replaced_command() ->
         np.testing.assert_array_equal(a.f_h_mean, b.f_h_mean)
     np.testing.assert_array_equal(p_plain, p_seam)
     np.testing.assert_array_equal(l_plain, l_seam)
+
+
+def test_felt_cue_and_motor_noise_follow_their_first_order_laws() -> None:
+    """The felt cue lags a step of the rendered cue with CUE_REACTION_TIME (63 % after that time);
+    the motor noise is a unit-variance Gauss-Markov process whose correlation over one decision is
+    exp(-PLAN_PERIOD / NOISE_CORRELATION_TIME)."""
+    from hsc.operator.simulated_operator import CUE_REACTION_TIME, NOISE_CORRELATION_TIME, PLAN_PERIOD
+
+    operator, command, device = still_operator()
+    f = np.array([0.0, -4.0, 0.0, 0.0, 0.0, 1.0])
+    for _ in range(round(CUE_REACTION_TIME / operator.control_dt)):
+        operator.feel(f)
+    np.testing.assert_allclose(operator._felt_cue, (1.0 - math.exp(-1.0)) * f, rtol=1e-12)
+    samples = []
+    for _ in range(4000 * operator.plan_every):  # no percept: the noise evolves, the hand holds still
+        operator.plan(command, device)
+        samples.append(operator._noise.copy())
+    noise = np.array(samples[::operator.plan_every])
+    assert np.std(noise) == pytest.approx(1.0, abs=0.06)
+    lag1 = np.mean([np.corrcoef(noise[:-1, i], noise[1:, i])[0, 1] for i in range(6)])
+    assert lag1 == pytest.approx(math.exp(-PLAN_PERIOD / NOISE_CORRELATION_TIME), abs=0.03)
