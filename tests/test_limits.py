@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 
 import hsc
+from hsc.control.guidance import guidance_force
 from hsc.control.limits import JointRateLimiter
+from hsc.control.operator_arm import operator_arm_command
 from hsc.control.status import ControlStatus, Mode
-from hsc.control.stiffness import HESSIAN_STEP, channel_scaling, rendered_stiffness
+from hsc.control.stiffness import HESSIAN_STEP, channel_map, channel_scaling, rendered_stiffness
 from hsc.devices.master_dynamics import MasterDevice
 from hsc.errors import InvalidParameter
 from hsc.trial import STUDY_PARAMS
@@ -478,6 +480,77 @@ def test_rendered_stiffness_batch_equals_column_by_column(study_system):
     got = rendered_stiffness(G, grads_at, grad0, Q_A, 0.7)
     assert calls == [(5, 6)] and np.array_equal(got, want)
     assert np.abs(want).max() > 1.0  # H curves along these directions: the comparison means something
+
+
+# SR, subject 0, seed 0 at t = 15.8 s (tests/test_control.py): far phase at A's joint-limit barrier; in SHR
+# both the descent's step limit and the stiffness bound act
+FAR_QA = np.array([-0.32338058, 0.42331108, -0.36443156, 0.04582746, 2.08952633, -0.34137263])
+FAR_QB = np.array([-0.84918017, -1.68107014, 3.0872631, 0.60566189, 1.5671246, -0.80555304])
+FAR_CUBE = np.array([-4.99718434e-02, -1.17208624e-05, 2.24999219e-01])
+
+
+def _law_one_step_at_a_time(controller, obs, u_m, law):
+    """Arm A's law, cue and S of a tick as separate evaluations: the descent's difference step by
+    ConstraintCost.grad_a_at, then the law again with the limited descent, then the stiffness bound
+    (rendered_stiffness on the law's channel), then the law again through S."""
+    system, params = controller.system, controller.params
+    kin_a, kin_b = system.arm_a.kinematics(obs.q_a), system.arm_b.kinematics(obs.q_b)
+    g = system.cost.evaluate(kin_a, kin_b).grad_a
+
+    def law_at(u, grad):
+        return operator_arm_command(law, kin_a, u, obs.object_a, grad, system.arm_a.qdot_max, params)
+
+    a, grad_law, descent_limited = law_at(u_m, g), g, False
+    if law is Mode.FAR:
+        rot = a.inverse[:, 3:]
+        d = rot @ (rot.T @ g)
+        h = HESSIAN_STEP / float(np.sqrt(d @ d))
+        curvature = float(d @ (system.cost.grad_a_at(obs.q_a + h * d, kin_b) - g)) / h
+        factor = min(1.0, float(g @ d) / curvature / (params.k_A2 * controller.control_period))
+        if factor < 1.0:
+            grad_law, descent_limited = factor * g, True
+            a = law_at(u_m, grad_law)
+    raw = guidance_force(law, a, g, params.k_M)
+    G, k = channel_map(law, a, params, None, False)
+    K = rendered_stiffness(G, lambda Q: np.array([system.cost.grad_a_at(q, kin_b) for q in Q]), g, obs.q_a,
+                           params.k_M / k)
+    S, limited = channel_scaling(K, controller._stiffness_bound)
+    if limited:
+        a, raw = law_at(S @ u_m, grad_law), S.T @ raw
+    return a.qdot, raw, S if limited else None, descent_limited
+
+
+@pytest.mark.parametrize("where", ["far", "near"])
+def test_the_tick_batches_its_difference_steps_and_equals_them_one_at_a_time(study_system, where, monkeypatch):
+    """SharedController.step takes the far descent's step and the stiffness bound's steps in one
+    grad_a_at_many call (A, and so d and G, do not depend on u_m or on the descended gradient) and runs
+    the law at most twice: the law, cue and S equal, bitwise, the separate evaluations of the steps."""
+    q_a, q_b, cube = (FAR_QA, FAR_QB, FAR_CUBE) if where == "far" else (Q_A, Q_B, CUBE)
+    obs = hsc.Observation(q_a, q_b, cube, BOX)
+    cost = study_system.cost
+    batches = []
+    grad_a_at_many = cost.grad_a_at_many
+
+    def counted(Q, kin_b):
+        batches.append(np.shape(Q))
+        return grad_a_at_many(Q, kin_b)
+
+    for u_m in np.random.default_rng(3).normal(0.0, 0.03, (3, 6)):
+        controller = hsc.SharedController(study_system, hsc.Condition.parse("SHR"))
+        batches.clear()
+        with monkeypatch.context() as patch:
+            patch.setattr(cost, "grad_a_at_many", counted)
+            cmd = controller.step(obs, u_m)
+        law = cmd.interface.mode
+        assert law is (Mode.FAR if where == "far" else Mode.NEAR)
+        assert ControlStatus.CUE_STIFFNESS_LIMITED in cmd.status
+        qdot, raw, S, descent_limited = _law_one_step_at_a_time(controller, obs, u_m, law)
+        assert descent_limited == (where == "far") == (ControlStatus.A_DESCENT_STEP_LIMITED in cmd.status)
+        used = 3 if law is Mode.FAR else 4  # the master axes the channel uses (hsc.control.stiffness)
+        assert batches == [((1 if where == "far" else 0) + used, 6)]  # the descent's step first
+        assert np.array_equal(cmd.qdot_a_law, qdot)
+        assert np.array_equal(cmd.unsaturated_force, raw)
+        assert np.array_equal(cmd.channel_scaling, S)
 
 
 def test_the_controller_status_carries_each_limiters_flags(study_system):

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -37,7 +38,14 @@ from hsc.control.limits import (
 )
 from hsc.control.operator_arm import LOCKED_AXES, ModeSwitch, OperatorCommand, operator_arm_command
 from hsc.control.status import ControlStatus, Mode
-from hsc.control.stiffness import HESSIAN_STEP, channel_map, channel_scaling, rendered_stiffness, stiffness_bound
+from hsc.control.stiffness import (
+    HESSIAN_STEP,
+    channel_map,
+    channel_scaling,
+    difference_steps,
+    stiffness_bound,
+    stiffness_from_differences,
+)
 from hsc.costs import CostEvaluation
 from hsc.devices.profiles import DeviceProfile
 from hsc.devices.saturation import wrench_caps
@@ -57,6 +65,16 @@ _RATE_FLAGS = {"a": (ControlStatus.A_ACCELERATION_LIMITED.value, ControlStatus.A
                "b": (ControlStatus.B_ACCELERATION_LIMITED.value, ControlStatus.B_JERK_LIMITED.value,
                      ControlStatus.B_VELOCITY_SCALED.value, ControlStatus.B_POSITION_BRAKED.value)}
 DEFAULT_CONTROL_PERIOD = 0.01  # [s] the paper's 100 Hz control loop (sec. IV-A)
+
+
+class _StiffnessChannel(NamedTuple):
+    """The stiffness bound's map of a tick: G (n_a, 6), its gain k, the columns stepped and their steps
+    h (m, 1) (hsc.control.stiffness.channel_map, difference_steps)."""
+
+    G: np.ndarray
+    k: float
+    used: list[int]
+    h: np.ndarray
 
 
 _vector = bounded_vector  # inputs: finite and |entry| <= INPUT_BOUND (hsc.control.guard)
@@ -216,32 +234,39 @@ class SharedController:
         R_object = None
         if law is Mode.NEAR and self.autonomy.roll and observation.object_a_rotation is not None:
             R_object = rotation_matrix(observation.object_a_rotation, "observation.object_a_rotation")
-        grad_law = cost.grad_a  # the gradient the law of arm A descends (far phase: step-limited below)
-        a = operator_arm_command(law, kin_a, u_m, p_object, grad_law, system.arm_a.qdot_max, self.params,
+        a = operator_arm_command(law, kin_a, u_m, p_object, cost.grad_a, system.arm_a.qdot_max, self.params,
                                  self.R_world_master, held, self.autonomy, R_object)
-        if law is Mode.FAR and self.params.k_A2 > 0.0 and not (a.status.value & _A_TARGET_TOO_CLOSE):
-            factor = self._descent_step_factor(a, observation.q_a, kin_b, cost.grad_a)
-            if factor < 1.0:
-                grad_law = factor * cost.grad_a
-                a = operator_arm_command(law, kin_a, u_m, p_object, grad_law, system.arm_a.qdot_max, self.params,
-                                         self.R_world_master, held, self.autonomy, R_object)
-                status |= _A_DESCENT_STEP_LIMITED
+        too_close = bool(a.status.value & _A_TARGET_TOO_CLOSE)
+        # A (and so G, d) does not depend on u_m or on the descended gradient: the descent's and the
+        # stiffness bound's difference steps of grad_qA H are known from this first command, in one batch
+        descent = (self._descent_direction(a, cost.grad_a)
+                   if law is Mode.FAR and self.params.k_A2 > 0.0 and not too_close else None)
+        channel = (self._stiffness_channel(law, a, too_close)
+                   if self.condition.haptics and self.params.stiffness_bound else None)
+        grads = self._difference_gradients(observation.q_a, kin_b, descent, channel)
+        first = 0 if descent is None else 1  # the channel's rows follow the descent's
+        factor = 1.0 if descent is None else self._descent_step_factor(descent, grads[0], cost.grad_a)
+        grad_law = cost.grad_a  # the gradient the law of arm A descends (far phase: step-limited)
+        if factor < 1.0:
+            grad_law = factor * cost.grad_a
+            status |= _A_DESCENT_STEP_LIMITED
         S = None
         if self.condition.haptics:
             raw = guidance_force(law, a, cost.grad_a, self.params.k_M, self.R_world_master)
-            if self.params.stiffness_bound:
-                S = self._channel_scaling(law, a, observation.q_a, kin_b, cost.grad_a)
+            if channel is not None:
+                S = self._channel_scaling(channel, grads[first:], cost.grad_a)
                 if S is not None:
-                    # the slave gets S u_m and the cue is S^T f: the same map G S for both (eqs 21-23)
-                    a = operator_arm_command(law, kin_a, S @ u_m, p_object, grad_law, system.arm_a.qdot_max,
-                                             self.params, self.R_world_master, held, self.autonomy, R_object)
-                    raw = S.T @ raw
+                    raw = S.T @ raw  # the slave gets S u_m and the cue is S^T f: the same map G S (eqs 21-23)
                     status |= _CUE_STIFFNESS_LIMITED
             force, clamped = saturated(raw, self._caps)
             if clamped:
                 status |= _FORCE_SATURATED
         else:
             raw = force = np.zeros(6)
+        if factor < 1.0 or S is not None:  # the law again, with the limited descent and through S
+            a = operator_arm_command(law, kin_a, u_m if S is None else S @ u_m, p_object, grad_law,
+                                     system.arm_a.qdot_max, self.params, self.R_world_master, held, self.autonomy,
+                                     R_object)
         qdot_a, qdot_b = a.qdot, b.qdot
         safe = guard_outputs(qdot_a, qdot_b, force)  # H and the gradients were checked above
         if safe is not None:  # a non-finite intermediate or output: stop demand, no cue (hsc.control.guard)
@@ -307,44 +332,67 @@ class SharedController:
                  | (speed if limited & SPEED_SCALED else 0) | (braked if limited & POSITION_BRAKED else 0))
         return qdot, flags
 
-    def _descent_step_factor(self, a: OperatorCommand, q_a: np.ndarray, kin_b: ArmKinematics,
+    def _stiffness_channel(self, law: Mode, a: OperatorCommand, too_close: bool) -> _StiffnessChannel:
+        """The stiffness bound's channel map G and gain k of this tick (hsc.control.stiffness.channel_map)
+        and its difference steps (difference_steps)."""
+        G, k = channel_map(law, a, self.params, self.R_world_master, too_close)
+        used, h = difference_steps(G)
+        return _StiffnessChannel(G, k, used, h)
+
+    def _channel_scaling(self, channel: _StiffnessChannel, grads: np.ndarray,
+                         grad_a: np.ndarray) -> np.ndarray | None:
+        """S of hsc.control.stiffness for this tick, or None when no direction exceeds the bound;
+        ``grads``: grad_qA H at the channel's difference steps (:meth:`_difference_gradients`)."""
+        K = stiffness_from_differences(channel.G, channel.used, channel.h, grads, grad_a, self.params.k_M / channel.k)
+        S, limited = channel_scaling(K, self._stiffness_bound)
+        return S if limited else None
+
+    def _descent_direction(self, a: OperatorCommand, grad_a: np.ndarray) -> tuple[np.ndarray, float, float] | None:
+        """The far phase's descent direction d (n_a,), its slope g.d and the difference step h along it
+        [rad / |d|] (see :meth:`_descent_step_factor`), or None when it does not descend (no factor)."""
+        rot = a.inverse[:, 3:]
+        g = np.asarray(grad_a, dtype=float)
+        d = rot @ (rot.T @ g)
+        slope = float(g @ d)
+        norm = float(np.sqrt(d @ d))
+        if slope <= 0.0 or norm < 1e-12:
+            return None
+        return d, slope, HESSIAN_STEP / norm
+
+    def _difference_gradients(self, q_a: np.ndarray, kin_b: ArmKinematics,
+                              descent: tuple[np.ndarray, float, float] | None,
+                              channel: _StiffnessChannel | None) -> np.ndarray:
+        """grad_qA H (m, n_a), B as observed this tick, at q_a + h d (the descent's step, the first row
+        when ``descent`` is given), then at the stiffness bound's steps along the used columns of the
+        ``channel``'s G; in one ConstraintCost.grad_a_at_many batch (each row is grad_a_at of that
+        configuration to the last bit). No step: an empty (0, n_a) array."""
+        q_a = np.asarray(q_a, dtype=float)
+        rows = []
+        if descent is not None:
+            d, _slope, h = descent
+            rows.append((q_a + h * d)[None, :])
+        if channel is not None and channel.used:
+            rows.append(q_a + channel.h * channel.G[:, channel.used].T)
+        if not rows:
+            return np.empty((0, q_a.shape[0]))
+        return self.system.cost.grad_a_at_many(rows[0] if len(rows) == 1 else np.concatenate(rows), kin_b)
+
+    def _descent_step_factor(self, descent: tuple[np.ndarray, float, float], g_h: np.ndarray,
                              grad_a: np.ndarray) -> float:
         """Factor <= 1 on the far phase's orientation descent (eq 13) so that one sampled step does not
         overshoot the minimum of H along it (docs/control.md, "The far phase's orientation descent").
 
-        The descent moves the joints by dq = -k_A2 T d per tick, d = A Z A^T grad H. Along d, H is
+        The descent moves the joints by dq = -k_A2 T d per tick, d = A Z A^T grad H (``descent``: d, g.d
+        and the step h of :meth:`_descent_direction`; ``g_h`` = grad H at q_a + h d). Along d, H is
         locally H(q) - alpha g.d + alpha^2 / 2 d^T Hess d; its minimum is at alpha* = g.d / (d^T Hess d)
         (Hess d by one difference of grad H along d). A step k_A2 T > alpha* overshoots it, and beyond
         2 alpha* the sampled descent diverges: near a barrier (curvature ~ 1 / dist^(beta+2)) the
         orientation then flips between the joint-speed limits every tick. The factor caps k_A2 T at alpha*.
         """
-        A = a.inverse
-        g = np.asarray(grad_a, dtype=float)
-        rot = A[:, 3:]
-        d = rot @ (rot.T @ g)
-        slope = float(g @ d)
-        norm = float(np.sqrt(d @ d))
-        if slope <= 0.0 or norm < 1e-12:
-            return 1.0
-        h = HESSIAN_STEP / norm
-        g_h = self._grad_a_at(np.asarray(q_a, dtype=float) + h * d, kin_b)
-        curvature = float(d @ (g_h - g)) / h
+        d, slope, h = descent
+        curvature = float(d @ (g_h - grad_a)) / h
         if not math.isfinite(curvature) or curvature <= 0.0:
             return 1.0
         alpha = slope / curvature
         step = self.params.k_A2 * self.control_period
         return min(1.0, alpha / step)
-
-    def _grad_a_at(self, q_a: np.ndarray, kin_b: ArmKinematics) -> np.ndarray:
-        """grad_qA H at another configuration of A, B as observed this tick (the difference steps)."""
-        return self.system.cost.grad_a_at(q_a, kin_b)
-
-    def _channel_scaling(self, mode: Mode, a: OperatorCommand, q_a: np.ndarray, kin_b: ArmKinematics,
-                         grad_a: np.ndarray) -> np.ndarray | None:
-        """S of hsc.control.stiffness for this tick, or None when no direction exceeds the bound."""
-        too_close = bool(a.status.value & _A_TARGET_TOO_CLOSE)
-        G, k = channel_map(mode, a, self.params, self.R_world_master, too_close)
-        K = rendered_stiffness(G, lambda Q: self.system.cost.grad_a_at_many(Q, kin_b), grad_a,
-                               np.asarray(q_a, dtype=float), self.params.k_M / k)
-        S, limited = channel_scaling(K, self._stiffness_bound)
-        return S if limited else None

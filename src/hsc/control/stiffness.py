@@ -70,19 +70,35 @@ def rendered_stiffness(G: np.ndarray, grads_at: Callable[[np.ndarray], np.ndarra
 
     ``grads_at(Q)`` returns grad_qA H (m, n_a) at the configurations Q (m, n_a) (arm B fixed; all the
     steps in one call); ``grad0`` at q_a. A column of G below 1e-12 gets no step (its Hessian column is 0).
+    The two halves, for a caller that batches these steps with others: :func:`difference_steps` and
+    :func:`stiffness_from_differences`.
     """
+    used, h = difference_steps(G)
+    grads = grads_at(q_a + h * G[:, used].T) if used else None
+    return stiffness_from_differences(G, used, h, grads, grad0, gain_ratio)
+
+
+def difference_steps(G: np.ndarray) -> tuple[list[int], np.ndarray]:
+    """The columns of G that get a difference step (norm not below 1e-12; a NaN column is stepped and
+    refused by the configuration check) and their step lengths h (m, 1) [rad / |column|]: the rows
+    ``q_a + h * G[:, used].T`` are the configurations of :func:`rendered_stiffness`."""
     used, steps = [], []
     for i in range(G.shape[1]):
         g = G[:, i]
         norm = math.sqrt(float(g @ g))
-        if not norm < 1e-12:  # a NaN column is stepped (and refused by the configuration check)
+        if not norm < 1e-12:
             used.append(i)
             steps.append(HESSIAN_STEP / norm)
+    return used, np.array(steps)[:, None]
+
+
+def stiffness_from_differences(G: np.ndarray, used: list[int], h: np.ndarray, grads: np.ndarray | None,
+                               grad0: np.ndarray, gain_ratio: float) -> np.ndarray:
+    """K (6, 6) of :func:`rendered_stiffness` from grad_qA H ``grads`` (m, n_a) at the rows of
+    :func:`difference_steps` (None when no column is used) and ``grad0`` at q_a."""
     HG = np.zeros_like(G)
     if used:
-        h = np.array(steps)[:, None]  # (m, 1): the rows below are q_a + h_i g_i and (grad_i - grad0) / h_i
-        grads = grads_at(q_a + h * G[:, used].T)
-        HG[:, used] = ((grads - grad0) / h).T
+        HG[:, used] = ((grads - grad0) / h).T  # column i: (grad_i - grad0) / h_i
     K = gain_ratio * (G.T @ HG)
     return 0.5 * (K + K.T)
 
