@@ -73,7 +73,7 @@ def test_all_finite() -> None:
             assert not all_finite(*pair)
 
 
-def test_float_commands_skip_the_generic_checks_with_the_same_result(system: hsc.DualArmSystem) -> None:
+def test_float_and_other_commands_step_alike(system: hsc.DualArmSystem) -> None:
     """Two finite float vectors and the same commands as lists or ints step to the same state; a
     non-finite float vector gets the arm's own message."""
     fast, generic = Plant(system), Plant(system)

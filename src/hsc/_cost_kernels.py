@@ -326,6 +326,5 @@ def grad_a_many(snaps_a, snap_b, data_a, data_b, obstacles, plan, shapes):
     m, n = Q.shape
     out = np.empty((m, n))
     for k in range(m):
-        out[k] = constraint_cost((Q[k], J[k], dJ[k], C[k], SJ[k]), snap_b, data_a, data_b, obstacles, plan, shapes,
-                                 True)[1]
+        out[k] = grad_a((Q[k], J[k], dJ[k], C[k], SJ[k]), snap_b, data_a, data_b, obstacles, plan, shapes)
     return out

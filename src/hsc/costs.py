@@ -432,8 +432,11 @@ class ConstraintCost:
         """dH/dq_a (m, n_a) at each row of ``Q_a`` (m, n_a), arm B at its snapshot ``kin_b``: row k is
         ``evaluate(arm_a.kinematics(Q_a[k]), kin_b).grad_a`` to the last bit, without what does not
         depend on q_a (B's own terms, B's forces of h_C, the per-term results): Arm.kinematics_many,
-        then one compiled call of the cost for all rows. With user terms in the list, it is that
-        evaluation row by row."""
+        then one compiled call of the cost for all rows (one row: :meth:`grad_a_at`, cheaper without
+        the stacking). With user terms in the list, it is that evaluation row by row."""
+        Q_a = np.asarray(Q_a, dtype=float)
+        if Q_a.shape == (1, self.arm_a.dof):
+            return self.grad_a_at(Q_a[0], kin_b)[None, :]
         if self._others:
             rows = [self.evaluate(self.arm_a.kinematics(q), kin_b).grad_a for q in np.asarray(Q_a, dtype=float)]
             return np.array(rows).reshape(len(rows), self.arm_a.dof)

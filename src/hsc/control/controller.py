@@ -365,19 +365,17 @@ class SharedController:
         """grad_qA H (m, n_a), B as observed this tick, at q_a + h d (the descent's step, the first row
         when ``descent`` is given), then at the stiffness bound's steps along the used columns of the
         ``channel``'s G; in one ConstraintCost.grad_a_at_many batch (each row is grad_a_at of that
-        configuration to the last bit), the descent's step alone by grad_a_at (cheaper for one row). No
-        step: an empty (0, n_a) array."""
+        configuration to the last bit). No step: an empty (0, n_a) array."""
         q_a = np.asarray(q_a, dtype=float)
-        if channel is None or not channel.used:
-            if descent is None:
-                return np.empty((0, q_a.shape[0]))
-            d, _slope, h = descent
-            return self.system.cost.grad_a_at(q_a + h * d, kin_b)[None, :]
-        Q = q_a + channel.h * channel.G[:, channel.used].T
+        rows = []
         if descent is not None:
             d, _slope, h = descent
-            Q = np.concatenate(((q_a + h * d)[None, :], Q))
-        return self.system.cost.grad_a_at_many(Q, kin_b)
+            rows.append((q_a + h * d)[None, :])
+        if channel is not None and channel.used:
+            rows.append(q_a + channel.h * channel.G[:, channel.used].T)
+        if not rows:
+            return np.empty((0, q_a.shape[0]))
+        return self.system.cost.grad_a_at_many(np.concatenate(rows), kin_b)
 
     def _descent_step_factor(self, descent: tuple[np.ndarray, float, float], g_h: np.ndarray,
                              grad_a: np.ndarray) -> float:

@@ -225,7 +225,7 @@ class Plant:
         act, ctrl = self._act, self._ctrl
         # both arms at once, as one vector [A | B]; np.clip(v, lo, hi) is
         # np.minimum(np.maximum(v, lo), hi), and the ufuncs skip np.clip's overhead
-        v = self._joint_commands(qdot_a, qdot_b)
+        v = np.concatenate((self.arm_a.check_q(qdot_a, "qdot_a"), self.arm_b.check_q(qdot_b, "qdot_b")))
         v = np.minimum(np.maximum(v, self._qdot_min), self._qdot_max)
         self._gripper_closed = bool(gripper_closed)
         ctrl[self._gripper_ctrl_a] = self._gripper_close if gripper_closed else self._gripper_open
@@ -288,15 +288,6 @@ class Plant:
         within_following_error(act, self._act_at, self._qpos, self._qpos_chain_at, e, self._q_min, self._q_max)
         return self.state()
 
-    def _joint_commands(self, qdot_a: np.ndarray, qdot_b: np.ndarray) -> np.ndarray:
-        """Both arms' joint-velocity commands [rad/s] as one new vector [A | B]; anything but two finite
-        float vectors of the arms' sizes goes through the arms' checks (and their messages)."""
-        if (type(qdot_a) is np.ndarray and type(qdot_b) is np.ndarray and qdot_a.dtype == _FLOAT == qdot_b.dtype
-                and qdot_a.shape == self._command_shapes[0] and qdot_b.shape == self._command_shapes[1]
-                and all_finite(qdot_a, qdot_b)):
-            return np.concatenate((qdot_a, qdot_b))
-        return np.concatenate((self.arm_a.check_q(qdot_a, "qdot_a"), self.arm_b.check_q(qdot_b, "qdot_b")))
-
     def _rollout_substeps(self, v_prev: np.ndarray, v: np.ndarray, held: bool) -> int:
         """The period's physics steps as one ``mujoco.rollout`` (a C loop over ``mj_step``): substep i
         runs with the servo commands (target rate and velocity feed-forward of every arm joint) of the
@@ -349,7 +340,6 @@ class Plant:
         self._q_max_inside = self._q_max - LIMIT_MARGIN
         self._qdot_max = np.concatenate([self.arm_a.qdot_max, self.arm_b.qdot_max]).astype(float)
         self._qdot_min = -self._qdot_max
-        self._command_shapes = ((self.arm_a.dof,), (self.arm_b.dof,))
         self._gripper_ctrl_a = _slice(a.gripper_target)
         self._gripper_ctrl_b = _slice(b.gripper_target)
         self._gripper_close = -a.gripper_speed
@@ -471,7 +461,6 @@ def _check_same_arm(arm: Arm, index: ArmIndex) -> None:
 
 
 _ZERO_ONE = np.array([0.0, 1.0])
-_FLOAT = np.dtype(float)
 
 
 def _pose_gather(nbody: int, bodies: list[int]) -> np.ndarray:
