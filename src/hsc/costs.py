@@ -438,7 +438,7 @@ class ConstraintCost:
         if Q_a.shape == (1, self.arm_a.dof):
             return self.grad_a_at(Q_a[0], kin_b)[None, :]
         if self._others:
-            rows = [self.evaluate(self.arm_a.kinematics(q), kin_b).grad_a for q in np.asarray(Q_a, dtype=float)]
+            rows = [self.evaluate(self.arm_a.kinematics(q), kin_b).grad_a for q in Q_a]
             return np.array(rows).reshape(len(rows), self.arm_a.dof)
         plan = self._plan
         return _cost_kernels.grad_a_many(

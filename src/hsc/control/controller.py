@@ -68,13 +68,14 @@ DEFAULT_CONTROL_PERIOD = 0.01  # [s] the paper's 100 Hz control loop (sec. IV-A)
 
 
 class _StiffnessChannel(NamedTuple):
-    """The stiffness bound's map of a tick: G (n_a, 6), its gain k, the columns stepped and their steps
-    h (m, 1) (hsc.control.stiffness.channel_map, difference_steps)."""
+    """The stiffness bound's map of a tick: G (n_a, 6), its gain k, the columns stepped, their steps
+    h (m, 1) and the stepped configurations Q (m, n_a) (hsc.control.stiffness.channel_map, difference_steps)."""
 
     G: np.ndarray
     k: float
     used: list[int]
     h: np.ndarray
+    Q: np.ndarray
 
 
 _vector = bounded_vector  # inputs: finite and |entry| <= INPUT_BOUND (hsc.control.guard)
@@ -241,7 +242,7 @@ class SharedController:
         # stiffness bound's difference steps of grad_qA H are known from this first command, in one batch
         descent = (self._descent_direction(a, cost.grad_a)
                    if law is Mode.FAR and self.params.k_A2 > 0.0 and not too_close else None)
-        channel = (self._stiffness_channel(law, a, too_close)
+        channel = (self._stiffness_channel(law, a, too_close, observation.q_a)
                    if self.condition.haptics and self.params.stiffness_bound else None)
         grads = self._difference_gradients(observation.q_a, kin_b, descent, channel)
         first = 0 if descent is None else 1  # the channel's rows follow the descent's
@@ -332,12 +333,13 @@ class SharedController:
                  | (speed if limited & SPEED_SCALED else 0) | (braked if limited & POSITION_BRAKED else 0))
         return qdot, flags
 
-    def _stiffness_channel(self, law: Mode, a: OperatorCommand, too_close: bool) -> _StiffnessChannel:
+    def _stiffness_channel(self, law: Mode, a: OperatorCommand, too_close: bool,
+                           q_a: np.ndarray) -> _StiffnessChannel:
         """The stiffness bound's channel map G and gain k of this tick (hsc.control.stiffness.channel_map)
-        and its difference steps (difference_steps)."""
+        and its difference steps from ``q_a`` (difference_steps)."""
         G, k = channel_map(law, a, self.params, self.R_world_master, too_close)
-        used, h = difference_steps(G)
-        return _StiffnessChannel(G, k, used, h)
+        used, h, Q = difference_steps(G, np.asarray(q_a, dtype=float))
+        return _StiffnessChannel(G, k, used, h, Q)
 
     def _channel_scaling(self, channel: _StiffnessChannel, grads: np.ndarray,
                          grad_a: np.ndarray) -> np.ndarray | None:
@@ -372,7 +374,7 @@ class SharedController:
             d, _slope, h = descent
             rows.append((q_a + h * d)[None, :])
         if channel is not None and channel.used:
-            rows.append(q_a + channel.h * channel.G[:, channel.used].T)
+            rows.append(channel.Q)
         if not rows:
             return np.empty((0, q_a.shape[0]))
         return self.system.cost.grad_a_at_many(np.concatenate(rows), kin_b)

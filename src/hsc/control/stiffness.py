@@ -73,15 +73,15 @@ def rendered_stiffness(G: np.ndarray, grads_at: Callable[[np.ndarray], np.ndarra
     The two halves, for a caller that batches these steps with others: :func:`difference_steps` and
     :func:`stiffness_from_differences`.
     """
-    used, h = difference_steps(G)
-    grads = grads_at(q_a + h * G[:, used].T) if used else None
+    used, h, Q = difference_steps(G, q_a)
+    grads = grads_at(Q) if used else None
     return stiffness_from_differences(G, used, h, grads, grad0, gain_ratio)
 
 
-def difference_steps(G: np.ndarray) -> tuple[list[int], np.ndarray]:
+def difference_steps(G: np.ndarray, q_a: np.ndarray) -> tuple[list[int], np.ndarray, np.ndarray]:
     """The columns of G that get a difference step (norm not below 1e-12; a NaN column is stepped and
-    refused by the configuration check) and their step lengths h (m, 1) [rad / |column|]: the rows
-    ``q_a + h * G[:, used].T`` are the configurations of :func:`rendered_stiffness`."""
+    refused by the configuration check), their step lengths h (m, 1) [rad / |column|] and the stepped
+    configurations ``q_a + h * G[:, used].T`` (m, n_a) of :func:`rendered_stiffness`."""
     used, steps = [], []
     for i in range(G.shape[1]):
         g = G[:, i]
@@ -89,7 +89,8 @@ def difference_steps(G: np.ndarray) -> tuple[list[int], np.ndarray]:
         if not norm < 1e-12:
             used.append(i)
             steps.append(HESSIAN_STEP / norm)
-    return used, np.array(steps)[:, None]
+    h = np.array(steps)[:, None]
+    return used, h, q_a + h * G[:, used].T
 
 
 def stiffness_from_differences(G: np.ndarray, used: list[int], h: np.ndarray, grads: np.ndarray | None,
