@@ -49,6 +49,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     study.add_argument("--vision", choices=("truth", "ideal", "tag", "blob", "tag+a"), default="truth",
                        help="B's target in every trial: truth (default) or B's camera (hsc trial --vision); "
                        "tag+a: A's object perceived too (hsc trial --vision tag --perceive-a)")
+    study.add_argument("--plan", metavar="FILE", help="analysis plan the new folder fixes before any trial "
+                       "(default: the shipped plan; docs/study.md, \"The analysis plan\")")
     study.add_argument("--trial-fn", default=None, help=argparse.SUPPRESS)  # module:function, for tests
     study_sub = study.add_subparsers(dest="study_command", metavar="{import,questionnaire}")
     study_q = study_sub.add_parser("questionnaire", help="store real participants' questionnaire (effectiveness, "
@@ -58,7 +60,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     study_import = study_sub.add_parser("import", help="import real participants' trials and ratings from a CSV "
                                         "file (format: docs/study.md)")
     study_import.add_argument("dir", help="study folder (created when new)")
-    study_import.add_argument("csv", help="CSV file, one line per trial")
+    study_import.add_argument("csv", nargs="?", help="CSV file, one line per trial (without it: only create the "
+                              "folder with its analysis plan, before the first participant)")
+    study_import.add_argument("--plan", dest="import_plan", metavar="FILE", help="analysis plan of a new folder "
+                              "(default: the shipped plan)")
     study_import.add_argument("--rating-range", type=float, nargs=2, default=(1.0, 22.0), metavar=("LOW", "HIGH"),
                               help="allowed range of the effectiveness rating (default 1 22)")
     study.set_defaults(func=run)
@@ -80,6 +85,9 @@ def run(args: argparse.Namespace) -> int:
         print("hsc study: error: --population and --trial-fn exclude each other", file=sys.stderr)
         return 2
     check_out_folder(args.out)
+    from hsc.study.plan import load_plan
+
+    plan = load_plan(args.plan) if args.plan is not None else None  # checked before anything is made
     params, param_set = resolve_params(args.params)
     levels = "" if args.autonomy is None else f"; autonomy {', '.join(args.autonomy)}" + (
         " (each S condition per level, each T condition once)" if len(args.autonomy) > 1 else "")
@@ -91,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
                             or POPULATION_TRIAL_FN[args.population],
                             timeout=args.timeout, layout=args.layout,
                             seed_scheme=args.seed_scheme, progress=not args.no_progress,
-                            max_trials=args.max_trials, autonomy=args.autonomy)
+                            max_trials=args.max_trials, autonomy=args.autonomy, plan=plan)
     except StudyInterrupted as exc:
         print(f"hsc study: {exc}", file=sys.stderr)
         return 1
@@ -132,10 +140,17 @@ def run_questionnaire(args: argparse.Namespace) -> int:
 
 
 def run_import(args: argparse.Namespace) -> int:
-    from hsc.study.importer import import_csv
+    from hsc.study.importer import create_imported_folder, import_csv
+    from hsc.study.plan import PLAN_FILE, load_plan
 
     check_out_folder(args.dir, "study folder")
-    summary = import_csv(args.dir, args.csv, rating_range=tuple(args.rating_range))
+    plan = load_plan(args.import_plan) if args.import_plan is not None else None
+    if args.csv is None:
+        folder = create_imported_folder(args.dir, plan)
+        print(f"study folder {folder} for real participants, analysis plan fixed ({PLAN_FILE}); import their trials "
+              f"with `hsc study import {folder} CSV`")
+        return 0
+    summary = import_csv(args.dir, args.csv, rating_range=tuple(args.rating_range), plan=plan)
     print(f"imported {summary.trials} trials and {summary.ratings} ratings into {summary.folder}"
           + (f" (new subjects: {', '.join(summary.new_subjects)})" if summary.new_subjects else ""))
     return 0

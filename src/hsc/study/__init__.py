@@ -25,19 +25,23 @@ from hsc.study.design import (
     trial_seed,
     williams_square,
 )
-from hsc.study.importer import CsvImportError, ImportSummary, import_csv
+from hsc.study.importer import CsvImportError, ImportSummary, create_imported_folder, import_csv
+from hsc.study.plan import AnalysisPlan, AnalysisPlanError, default_plan, load_plan
 from hsc.study.runner import StudySummary, run_study
 from hsc.study.store import StudyConfig, StudyFolderError, StudyStore
 
 __all__ = [
-    "CONDITION_NAMES", "LATIN_SQUARE", "CsvImportError", "ImportSummary", "StudyConfig", "StudyDesign",
-    "StudyFolderError", "StudyStore", "StudySummary", "TrialSpec", "analyze_folder", "condition_order", "import_csv",
-    "run_study", "trial_seed", "williams_square",
+    "CONDITION_NAMES", "LATIN_SQUARE", "AnalysisPlan", "AnalysisPlanError", "CsvImportError", "ImportSummary",
+    "StudyConfig", "StudyDesign", "StudyFolderError", "StudyStore", "StudySummary", "TrialSpec", "analyze_folder",
+    "condition_order", "create_imported_folder", "default_plan", "import_csv", "load_plan", "run_study", "trial_seed",
+    "williams_square",
 ]
 
 
-def analyze_folder(folder: str | Path, out: str | Path | None = None, failed_time: str = "duration") -> dict[str, Path]:
-    """Statistics, report.md, stats.json and Fig. 5 of a study folder (see :mod:`hsc.study.report`)."""
+def analyze_folder(folder: str | Path, out: str | Path | None = None, *, replace_plan: str | Path | None = None,
+                   plan_change_reason: str | None = None) -> dict[str, Path]:
+    """Statistics, report.md, stats.json and Fig. 5 of a study folder as its analysis plan declares
+    (see :mod:`hsc.study.report`, :mod:`hsc.study.plan`)."""
     from hsc.study.report import analyze_folder as _analyze  # pandas, scipy, statsmodels: loaded on use
 
-    return _analyze(folder, out, failed_time)
+    return _analyze(folder, out, replace_plan=replace_plan, plan_change_reason=plan_change_reason)

@@ -18,6 +18,7 @@ from typing import Any
 
 from hsc.conditions import Condition
 from hsc.errors import HscError, InvalidParameter
+from hsc.study.plan import AnalysisPlan, resolve_plan
 from hsc.study.store import StudyStore, encode_metric, now_utc
 
 REQUIRED_COLUMNS: tuple[str, ...] = ("subject", "condition", "success", "completion_time", "collisions",
@@ -217,15 +218,31 @@ def _check_duplicates(rows: list[_Row], errors: list[str]) -> None:
                 positions[pkey] = row.line
 
 
+def create_imported_folder(folder: str | Path, plan: AnalysisPlan | str | Path | None = None) -> Path:
+    """An (empty) folder for real participants with its analysis plan (default: the shipped one),
+    so that the plan is fixed before the first participant's data; an existing folder of imported
+    data takes ``plan`` only while it has no trial (hsc.study.plan)."""
+    from hsc._version import __version__
+
+    fixed = resolve_plan(plan) if plan is not None else None
+    with StudyStore.create_imported(folder, __version__, fixed):
+        pass
+    return Path(folder)
+
+
 def import_csv(folder: str | Path, csv_path: str | Path,
-               rating_range: tuple[float, float] = RATING_RANGE) -> ImportSummary:
+               rating_range: tuple[float, float] = RATING_RANGE,
+               plan: AnalysisPlan | str | Path | None = None) -> ImportSummary:
     """Validate ``csv_path`` and add its trials and ratings to the study folder ``folder``
-    (created if new; an existing folder must hold imported data). All or nothing."""
+    (created if new, with the analysis plan ``plan``, default: the shipped one; an existing folder
+    must hold imported data, and a ``plan`` given for it must be its own once it has trials). All or
+    nothing."""
     from hsc._version import __version__
 
     folder, csv_path = Path(folder), Path(csv_path)
+    fixed = resolve_plan(plan) if plan is not None else None
     rows = read_rows(csv_path, rating_range)
-    with StudyStore.create_imported(folder, __version__) as store, store.transaction():
+    with StudyStore.create_imported(folder, __version__, fixed) as store, store.transaction():
         # the checks and the inserts in one write transaction: concurrent imports into one folder run one
         # after the other (BEGIN IMMEDIATE waits), each seeing what the other stored
         conn = store.conn

@@ -11,6 +11,7 @@ from typing import Any
 from hsc.study.analysis import analyze_store, store_frame
 from hsc.study.figures import FIG5_STEM, autonomy_figure, fig5
 from hsc.study.report_autonomy import render_autonomy
+from hsc.study.report_plan import render_planned
 from hsc.study.report_questionnaire import render_questionnaire
 from hsc.study.report_robust import normality_caveat, render_robust
 from hsc.study.stats import FACTOR_LABELS, LEVELS, METRIC_LABELS, significance_mark
@@ -69,9 +70,12 @@ def render_report(stats: dict[str, Any], figures: list[str]) -> str:
     study = stats.get("study", {})
     counts = study.get("trials", {})
     out = ["# User study report", ""]
-    out.append("Statistics as in the paper's sec. IV-C (Friedman test on success, Shapiro-Wilk per condition, "
+    out.append("The headline results are the tests the study's analysis plan declares (next section), Holm-"
+               "corrected over each declared family. The rest of the report is secondary or exploratory: the "
+               "statistics as in the paper's sec. IV-C (Friedman test on success, Shapiro-Wilk per condition, "
                "three-way repeated-measures ANOVA with within-subject factors control T/S, haptics and arm B "
-               "behaviour) and Fig. 5 (mean and 95 % confidence interval per condition).")
+               "behaviour), the robust routes without correction, and Fig. 5 (mean and 95 % confidence interval per "
+               "condition).")
     out.append("")
     if study:
         out += _table(["item", "value"], [
@@ -92,10 +96,11 @@ def render_report(stats: dict[str, Any], figures: list[str]) -> str:
                     "(re-run the same `hsc study` command to finish it); the statistics use the done ones.", ""]
     for note in stats.get("notes", []):
         out += [f"Note: {note}", ""]
+    out += render_planned(stats)
 
     if "success" in stats:
         s = stats["success"]
-        out += ["## Task success", ""]
+        out += ["## Task success (descriptive; the paper's Friedman test, secondary)", ""]
         out += _table(["condition", "n", "successes", "rate"],
                       [[r["condition"], str(r["n"]), str(r["successes"]),
                         f"{100 * r['rate']:.1f} %" if r["rate"] is not None else "-"] for r in s["per_condition"]])
@@ -154,7 +159,8 @@ def render_report(stats: dict[str, Any], figures: list[str]) -> str:
 
     anova = stats.get("anova", {})
     if anova:
-        out += ["## Three-way repeated-measures ANOVA", "", *normality_caveat(stats),
+        out += ["## Three-way repeated-measures ANOVA (secondary: the paper's analysis, for comparison)", "",
+                *normality_caveat(stats),
                 "Within-subject factors control (T vs S), haptics (off vs on), arm B (still vs R); two levels "
                 "each, so sphericity holds. eta_p^2 = F df1 / (F df1 + df2). "
                 "Marks: * p < 0.05, ** p < 0.01, *** p < 0.001, n.s. not significant.", ""]
@@ -189,19 +195,34 @@ def render_report(stats: dict[str, Any], figures: list[str]) -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
-def analyze_folder(folder: str | Path, out: str | Path | None = None, failed_time: str = "duration") -> dict[str, Path]:
-    """Compute the statistics of a study folder and write report.md, stats.json, fig5.pdf/svg/png
-    (and fig_autonomy.pdf/svg/png for a study of several autonomy levels) (into ``out``, default the
-    study folder). ``failed_time``: see :func:`hsc.study.stats.study_frame`.
-    Returns the written paths by kind."""
+def analyze_folder(folder: str | Path, out: str | Path | None = None, *, replace_plan: str | Path | None = None,
+                   plan_change_reason: str | None = None) -> dict[str, Path]:
+    """Compute the statistics of a study folder as its analysis plan declares (hsc.study.plan) and
+    write report.md, stats.json, fig5.pdf/svg/png (and fig_autonomy.pdf/svg/png for a study of
+    several autonomy levels) (into ``out``, default the study folder). ``replace_plan``: a plan file
+    that replaces the folder's first (recorded with ``plan_change_reason``, which it needs once
+    trials are done). Returns the written paths by kind."""
+    from hsc.study.plan import AnalysisPlanError, load_plan
+
     folder = Path(folder)
+    if replace_plan is not None and not (plan_change_reason or "").strip():
+        raise AnalysisPlanError("--replace-plan needs --plan-change-reason TEXT (the reason is recorded in the "
+                                "study database and the report)")
+    if replace_plan is None and plan_change_reason is not None:
+        raise AnalysisPlanError("--plan-change-reason goes with --replace-plan FILE")
+    new_plan = load_plan(replace_plan) if replace_plan is not None else None
     target = Path(out) if out is not None else folder
-    target.mkdir(parents=True, exist_ok=True)
     with StudyStore.open(folder) as store:
-        stats = analyze_store(store, failed_time=failed_time)
+        if new_plan is not None:
+            store.replace_plan(new_plan, plan_change_reason or "", allow_change=True)
+        store.check_plan_file()
+        target.mkdir(parents=True, exist_ok=True)
+        stats = analyze_store(store)
         stats["study"]["runs"] = store.runs()
-        frame, _ = store_frame(store, failed_time)
-        levels_frame = store_frame(store, failed_time, all_levels=True)[0] if "autonomy" in stats else None
+        failed_time, failed_metrics = stats["failed_time"], tuple(stats["plan"]["failed_trials"]["metrics"])
+        frame, _ = store_frame(store, failed_time, failed_metrics=failed_metrics)
+        levels_frame = store_frame(store, failed_time, all_levels=True, failed_metrics=failed_metrics)[0] \
+            if "autonomy" in stats else None
     figures = fig5(stats, target, frame=frame) + autonomy_figure(stats, levels_frame, target)
     written = {"stats": _atomic_text(target / STATS_FILE, json.dumps(_json_ready(stats), indent=2) + "\n")}
     written["report"] = _atomic_text(target / REPORT_FILE, render_report(stats, [p.name for p in figures]))

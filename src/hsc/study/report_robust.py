@@ -44,12 +44,14 @@ def render_robust(stats: dict[str, Any]) -> list[str]:
     robust = stats.get("robust") or {}
     if not robust:
         return []
-    out = ["## Beyond the paper's ANOVA", "",
-           "Aligned-rank-transform ANOVA (Wobbrock et al. 2011) for the 2x2x2 within design; linear mixed model "
-           "with a random intercept per subject (REML; estimate = second level minus first, interactions a "
-           "difference of differences); effect sizes with 95 % intervals (partial eta^2 from the noncentral F, "
-           "Cohen's d_z of the per-subject contrast from the noncentral t); for collisions a Poisson GEE with the "
-           "subject as cluster. Post-hoc: the 28 pairs of conditions, Holm-corrected.", ""]
+    out = ["## Beyond the paper's ANOVA (exploratory)", "",
+           "Every route for every metric, without correction for multiplicity (the declared primary tests, "
+           "Holm-corrected, are in the planned analysis above). Aligned-rank-transform ANOVA (Wobbrock et al. 2011) "
+           "for the 2x2x2 within design; linear mixed model with a random intercept per subject (estimate = second "
+           "level minus first, interactions a difference of differences, with its Wald 95 % interval from the REML "
+           "fit; p from the likelihood-ratio test of the ML fits with and without the term); effect sizes with 95 % "
+           "intervals (partial eta^2 from the noncentral F, Cohen's d_z of the per-subject contrast from the "
+           "noncentral t); for collisions a Poisson GEE with the subject as cluster.", ""]
     for metric, res in robust.items():
         out += [f"### {METRIC_LABELS.get(metric, metric)}", ""]
         art = {e["effect"]: e for e in res["art"]["effects"]}
@@ -64,7 +66,7 @@ def render_robust(stats: dict[str, Any]) -> list[str]:
                          f"{_p(m.get('p'))} {significance_mark(m.get('p'))}" if m else "-",
                          f"{_f(e['eta_p2'])} [{_f(e['eta_ci_low'])}, {_f(e['eta_ci_high'])}]",
                          f"{_f(e['dz'])} [{_f(e['dz_ci_low'])}, {_f(e['dz_ci_high'])}]"])
-        out += _table(["effect", "ART F(1, n-1), p", "LMM estimate [95 % CI], p", "eta_p^2 [95 % CI]",
+        out += _table(["effect", "ART F(1, n-1), p", "LMM estimate [95 % CI], LR p", "eta_p^2 [95 % CI]",
                        "d_z [95 % CI]"], rows)
         ties = res["art"].get("tie_share")
         if ties is not None and ties > 0.5:
@@ -84,12 +86,4 @@ def render_robust(stats: dict[str, Any]) -> list[str]:
                             _p(e["p"]), e["test"]] for e in count["effects"]])
             for note in count.get("notes", []):
                 out += [f"Note: {note}", ""]
-        pairs = [p for p in res["posthoc"]["pairs"] if (p.get("p_w_holm") or 1.0) < 0.05
-                 or (p.get("p_t_holm") or 1.0) < 0.05]
-        out += [f"Post-hoc pairs significant after Holm (paired t or Wilcoxon): {len(pairs)} of "
-                f"{len(res['posthoc']['pairs'])}.", ""]
-        if pairs:
-            out += _table(["pair", "mean difference (2nd - 1st)", "t-test p (Holm)", "Wilcoxon p (Holm)", "d_z"],
-                          [[f"{p['a']} vs {p['b']}", _f(p["mean_diff"]), _p(p["p_t_holm"]), _p(p["p_w_holm"]),
-                            _f(p["dz"])] for p in pairs])
     return out

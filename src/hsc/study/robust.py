@@ -5,21 +5,27 @@ study's cells fail it, these give routes that do not assume normal cells:
 
 * :func:`art_anova`: the aligned rank transform (Wobbrock, Findlater, Gergle & Higgins, CHI 2011)
   for the 2x2x2 within-subject design. For each effect E the responses are aligned, y - (cell mean)
-  + (E's estimated term from the cell means), all aligned values are ranked together (average
-  ranks for ties), and the full-factorial repeated-measures ANOVA of the ranks gives the test of E
+  + (E's estimated term from the cell means), all aligned values are rounded to
+  :data:`ART_RANK_DIGITS` decimals and ranked together (average ranks for ties; the rounding, as in
+  ARTool, keeps values that are equal but for floating-point noise tied), and the full-factorial
+  repeated-measures ANOVA of the ranks gives the test of E
   (only E's row is kept). Each factor has two levels, so that ANOVA is exact from the per-subject
   contrasts (F = t^2 of the contrast, as in :func:`hsc.study.stats.contrast_effects`). A check that
   the alignment stripped the other effects (their F on the aligned, unranked data is ~0) is kept.
-* :func:`mixed_model`: a linear mixed model, y ~ control * haptics * arm_b + (1 | subject),
-  REML (statsmodels MixedLM); factors coded -1/2, +1/2 so each coefficient is the difference
-  between the levels (interactions: difference of differences); Wald z tests.
+* :func:`mixed_model`: a linear mixed model, y ~ control * haptics * arm_b + (1 | subject)
+  (statsmodels MixedLM); factors coded -1/2, +1/2 so each coefficient is the difference between
+  the levels (interactions: difference of differences); estimates, standard errors and Wald
+  intervals from the REML fit; each effect's p from the likelihood-ratio test of the maximum-
+  likelihood (ML) fits with and without its term, chi-square with 1 df (a REML likelihood cannot
+  compare models with different fixed effects, and the Wald z test is too liberal with few subjects).
 * :func:`count_model`: collisions as counts, Poisson GEE with the subject as cluster and an
   exchangeable working correlation (statsmodels), main effects; rate ratios with robust
   (sandwich) 95 % intervals. A factor level with no event at all makes its log rate ratio
   -infinity; the model then uses only the other level's data and the factor gets an exact sign
   test on the per-subject counts instead.
-* :func:`posthoc`: the 28 pairwise comparisons of the eight conditions, paired t-tests and
-  Wilcoxon signed-rank tests, each family Holm-corrected (:func:`holm`), with Cohen's d_z.
+* :func:`posthoc`: the 28 pairwise comparisons of the eight conditions by one test, the Wilcoxon
+  signed-rank test or the paired t-test (the analysis plan declares which), Holm-corrected over the
+  28 pairs (:func:`holm`; hsc.study.planned applies the plan's families), with Cohen's d_z.
 * :func:`effect_sizes`: per ANOVA effect, partial eta squared with a 95 % interval from the
   noncentral F distribution (Steiger 2004) and d_z of the effect's contrast with a 95 % interval
   from the noncentral t distribution.
@@ -42,7 +48,14 @@ from scipy import stats as sps
 from hsc.conditions import ALL_CONDITIONS
 from hsc.study.stats import ALPHA, EFFECTS, FACTOR_LABELS, FACTORS, LEVELS, factor_levels, json_number, subject_cells
 
-__all__ = ["art_anova", "count_model", "effect_sizes", "holm", "mixed_model", "posthoc", "robust_analysis"]
+__all__ = ["ART_RANK_DIGITS", "POSTHOC_TESTS", "art_anova", "count_model", "effect_sizes", "holm", "mixed_model",
+           "posthoc", "robust_analysis"]
+
+ART_RANK_DIGITS = 8
+"""Decimals the aligned values are rounded to before ranking: ARTool's default
+(``rank.comparison.digits = -floor(log10(sqrt(.Machine$double.eps)))`` = 8), so that aligned values
+equal but for floating-point noise (e.g. 0.1 + 0.2 against 0.3) tie."""
+POSTHOC_TESTS = ("wilcoxon", "t")
 
 # +-1 sign of each condition (ALL_CONDITIONS order) per factor: +1 at the factor's second level
 SIGNS: dict[str, np.ndarray] = {f: np.array([1.0 if factor_levels(c)[f] == LEVELS[f][1] else -1.0
@@ -86,6 +99,11 @@ def aligned(y: np.ndarray, effect: tuple[str, ...]) -> np.ndarray:
     return y - y.mean(axis=0) + effect_term(y, effect)
 
 
+def art_ranks(a: np.ndarray) -> np.ndarray:
+    """Average ranks of all aligned values together, after rounding to :data:`ART_RANK_DIGITS` decimals."""
+    return sps.rankdata(np.round(a, ART_RANK_DIGITS), method="average").reshape(a.shape)
+
+
 def art_anova(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     """Aligned-rank-transform ANOVA of ``metric`` (module docstring). ``effects``: F(1, n-1), p,
     partial eta squared per effect; ``alignment_check``: largest F of a non-target effect on the
@@ -105,7 +123,7 @@ def art_anova(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     if n < 3 or np.ptp(y) == 0.0:
         out["notes"].append("fewer than three subjects or no variation; not run")
         return out
-    _, counts = np.unique(y, return_counts=True)
+    _, counts = np.unique(np.round(y, ART_RANK_DIGITS), return_counts=True)
     out["tie_share"] = float(counts.max() / y.size)  # share of the most common value (e.g. zero counts)
     worst = 0.0
     for effect in EFFECTS:
@@ -115,7 +133,7 @@ def art_anova(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
                 F_other = _contrast_test(a, _weights(other))[0]
                 if math.isfinite(F_other):
                     worst = max(worst, F_other)
-        ranks = sps.rankdata(a, method="average").reshape(a.shape)
+        ranks = art_ranks(a)
         F, p, _, _ = _contrast_test(ranks, _weights(effect))
         eta = F / (F + n - 1) if math.isfinite(F) else (1.0 if math.isinf(F) else math.nan)
         out["effects"].append({"effect": ":".join(effect), "label": " x ".join(FACTOR_LABELS[f] for f in effect),
@@ -145,12 +163,31 @@ def _long(table: pd.DataFrame) -> pd.DataFrame:
     return long
 
 
+def _ml_loglik(y: np.ndarray, X: pd.DataFrame, groups: np.ndarray) -> tuple[float, bool]:
+    """Log-likelihood of the maximum-likelihood (not REML) fit of y ~ X + (1 | group), and whether it converged."""
+    import statsmodels.api as sm
+
+    fit = sm.MixedLM(y, X, groups=groups).fit(reml=False)
+    return float(fit.llf), bool(fit.converged)
+
+
+def lr_test(y: np.ndarray, X: pd.DataFrame, groups: np.ndarray, column: str, full_llf: float
+            ) -> tuple[float, float, bool]:
+    """Likelihood-ratio test of the fixed effect ``column``: the ML fits with and without it,
+    LR = 2 (llf_full - llf_reduced), p from chi-square with 1 df. Returns (LR, p, converged)."""
+    reduced, converged = _ml_loglik(y, X.drop(columns=[column]), groups)
+    lr = max(0.0, 2.0 * (full_llf - reduced))  # an optimiser's round-off must not make it negative
+    return lr, float(sps.chi2.sf(lr, 1)), converged
+
+
 def mixed_model(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     """Linear mixed model of ``metric`` with a random intercept per subject (module docstring).
-    ``effects``: estimate (difference between levels; interactions scaled likewise), SE, z, p,
-    95 % CI per effect; ``variance``: subject and residual variances."""
-    out: dict[str, Any] = {"metric": metric, "method": "statsmodels MixedLM, REML, y ~ control*haptics*arm_b "
-                           "+ (1 | subject), factors coded -1/2, +1/2", "n_subjects": 0, "effects": [],
+    ``effects``: estimate (difference between levels; interactions scaled likewise), SE and Wald
+    95 % CI from the REML fit; ``lr`` (chi-square, 1 df) and ``p`` of the likelihood-ratio test
+    between ML fits per effect; ``variance``: the REML subject and residual variances."""
+    out: dict[str, Any] = {"metric": metric, "method": "statsmodels MixedLM, y ~ control*haptics*arm_b "
+                           "+ (1 | subject), factors coded -1/2, +1/2; estimates and Wald 95 % CI from REML, p from "
+                           "likelihood-ratio tests of ML fits (chi-square, 1 df)", "n_subjects": 0, "effects": [],
                            "variance": {}, "notes": []}
     if frame.empty or metric not in frame:
         out["notes"].append(f"no {metric} data")
@@ -165,22 +202,33 @@ def mixed_model(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
 
     long = _long(table)
     X = sm.add_constant(_codes(long))
+    y, groups = long["y"].to_numpy(float), long["subject"].to_numpy()
+    converged = True
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
-            fit = sm.MixedLM(long["y"].to_numpy(float), X, groups=long["subject"].to_numpy()).fit(reml=True)
+            fit = sm.MixedLM(y, X, groups=groups).fit(reml=True)
+            full_llf, ok = _ml_loglik(y, X, groups)
+            converged &= ok
+            names = list(X.columns)[1:]
+            tests = {}
+            for col in names:
+                lr, p, ok = lr_test(y, X, groups, col, full_llf)
+                tests[col] = (lr, p)
+                converged &= ok
         except Exception as exc:  # pragma: no cover - singular data
             out["notes"].append(f"MixedLM failed: {exc}")
             return out
-    names = list(X.columns)[1:]
     ci = fit.conf_int(alpha=0.05)
     for effect, col in zip(EFFECTS, names, strict=True):
+        lr, p = tests[col]
         out["effects"].append({"effect": ":".join(effect), "label": " x ".join(FACTOR_LABELS[f] for f in effect),
                                "estimate": json_number(fit.fe_params[col]), "se": json_number(fit.bse_fe[col]),
-                               "z": json_number(fit.tvalues[col]), "p": json_number(fit.pvalues[col]),
+                               "z": json_number(fit.tvalues[col]), "lr": json_number(lr), "df": 1.0,
+                               "p": json_number(p), "p_wald": json_number(fit.pvalues[col]),
                                "ci_low": json_number(ci.loc[col, 0]), "ci_high": json_number(ci.loc[col, 1])})
     out["variance"] = {"subject": json_number(float(fit.cov_re.iloc[0, 0])), "residual": json_number(float(fit.scale))}
-    if not fit.converged:
+    if not (fit.converged and converged):
         out["notes"].append("MixedLM did not report convergence")
     return out
 
@@ -333,15 +381,19 @@ def effect_sizes(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     return out
 
 
-def posthoc(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
-    """All pairs of conditions (A, B): mean difference B - A, paired t (df n - 1) and Wilcoxon
-    signed-rank (two-sided; zero differences dropped, scipy's default) with Holm-adjusted p in
-    each family, and d_z = mean / SD of the differences."""
-    out: dict[str, Any] = {"metric": metric, "pairs": [], "notes": []}
+def posthoc(frame: pd.DataFrame, metric: str, test: str = "wilcoxon") -> dict[str, Any]:
+    """All pairs of conditions (A, B) by the one ``test``: ``"wilcoxon"`` (signed-rank, two-sided;
+    zero differences dropped, scipy's default) or ``"t"`` (paired t, df n - 1). Per pair: mean
+    difference B - A, the statistic (W or t), p, ``p_holm`` (Holm over the pairs of this metric)
+    and d_z = mean / SD of the differences."""
+    if test not in POSTHOC_TESTS:
+        raise ValueError(f"post-hoc test must be one of {POSTHOC_TESTS}, got {test!r}")
+    out: dict[str, Any] = {"metric": metric, "test": test, "pairs": [], "notes": []}
     if frame.empty or metric not in frame:
         return out
     table, _, _ = subject_cells(frame, metric)
     n = int(table.shape[0])
+    out["n_subjects"] = n
     if n < 3:
         out["notes"].append("fewer than three subjects")
         return out
@@ -349,33 +401,29 @@ def posthoc(frame: pd.DataFrame, metric: str) -> dict[str, Any]:
     for a, b in combinations(list(table.columns), 2):
         d = table[b].to_numpy(float) - table[a].to_numpy(float)
         sd = float(d.std(ddof=1))
-        if sd > 0:
-            t_res = sps.ttest_rel(table[b], table[a])
-            t, p_t = float(t_res.statistic), float(t_res.pvalue)
-        else:
-            t, p_t = math.nan, math.nan
-        if np.any(d != 0):
-            w = sps.wilcoxon(table[b], table[a])
-            W, p_w = float(w.statistic), float(w.pvalue)
-        else:
-            W, p_w = math.nan, math.nan
-        rows.append({"a": a, "b": b, "mean_diff": float(d.mean()), "t": t, "p_t": p_t, "W": W, "p_w": p_w,
+        statistic, p = math.nan, math.nan
+        if test == "t" and sd > 0:
+            res = sps.ttest_rel(table[b], table[a])
+            statistic, p = float(res.statistic), float(res.pvalue)
+        elif test == "wilcoxon" and np.any(d != 0):
+            res = sps.wilcoxon(table[b], table[a])
+            statistic, p = float(res.statistic), float(res.pvalue)
+        rows.append({"a": a, "b": b, "mean_diff": float(d.mean()), "statistic": statistic, "p": p,
                      "dz": float(d.mean()) / sd if sd > 0 else math.nan})
-    for key in ("p_t", "p_w"):
-        for row, adj in zip(rows, holm([r[key] for r in rows]), strict=True):
-            row[key + "_holm"] = adj
+    for row, adj in zip(rows, holm([r["p"] for r in rows]), strict=True):
+        row["p_holm"] = adj
     out["pairs"] = [{k: (json_number(v) if isinstance(v, float) else v) for k, v in r.items()} for r in rows]
     return out
 
 
 def robust_analysis(frame: pd.DataFrame, metrics: list[str]) -> dict[str, Any]:
-    """Every route above for ``metrics`` (the count model for collisions)."""
+    """ART, mixed model and effect sizes for ``metrics`` (the count model for collisions); the
+    post-hoc pairs are the analysis plan's (hsc.study.planned)."""
     out: dict[str, Any] = {}
     for m in metrics:
         if m not in frame or not frame[m].notna().any():
             continue
-        entry = {"art": art_anova(frame, m), "lmm": mixed_model(frame, m), "effect_sizes": effect_sizes(frame, m),
-                 "posthoc": posthoc(frame, m)}
+        entry = {"art": art_anova(frame, m), "lmm": mixed_model(frame, m), "effect_sizes": effect_sizes(frame, m)}
         if m == "collisions":
             entry["count_model"] = count_model(frame, m)
         out[m] = entry

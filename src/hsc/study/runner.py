@@ -22,6 +22,7 @@ from typing import Any
 from hsc.errors import InvalidParameter
 from hsc.params import SystemParams
 from hsc.study.design import StudyDesign, TrialSpec, check_autonomy_levels
+from hsc.study.plan import AnalysisPlan, resolve_plan
 from hsc.study.pool import (
     EXECUTORS,
     StudyInterrupted,
@@ -191,7 +192,8 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
               address: str | None = None, trial_fn: str | TrialFn | None = None, timeout: float = 120.0,
               layout: str | Path | None = None, rates: Any = None, seed_scheme: str = "population",
               progress: bool = True, max_trials: int = MAX_PLANNED_TRIALS,
-              autonomy: str | tuple[str, ...] | list[str] | None = None) -> StudySummary:
+              autonomy: str | tuple[str, ...] | list[str] | None = None,
+              plan: AnalysisPlan | str | Path | None = None) -> StudySummary:
     """Run (or resume) the virtual study in ``out_dir``; returns a :class:`StudySummary`.
 
     ``subjects`` simulated participants do the eight conditions in Williams-square order
@@ -205,9 +207,12 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
     ``workers`` default ``os.cpu_count()``), ``"ray"`` (``address`` of a cluster, or a local
     one) or ``"serial"`` (this process). ``autonomy``: None (the parameters' level, the paper's
     study), one level, or several: each S condition once per level, each T condition once
-    (:func:`study_levels`, design.py).
+    (:func:`study_levels`, design.py). ``plan``: the analysis plan a new folder fixes (an
+    :class:`~hsc.study.plan.AnalysisPlan` or a TOML file; default: the shipped plan); given for an
+    existing folder, it must be the folder's once a trial is done (hsc.study.plan).
     """
     TrialPool(executor, workers)  # validates both
+    fixed_plan = resolve_plan(plan) if plan is not None else None
     trial_fn = trial_fn or DEFAULT_TRIAL_FN
     check_importable(trial_fn, executor)
     config = study_config(subjects, seed=seed, params=params, practice=practice, timeout=timeout, layout=layout,
@@ -215,7 +220,7 @@ def run_study(out_dir: str | Path, subjects: int, *, seed: int = 0, params: Syst
                           autonomy=autonomy)
     _check_study_layout(layout, params)
     t_start = time.perf_counter()
-    with StudyStore.create_simulated(out_dir, config) as store:
+    with StudyStore.create_simulated(out_dir, config, fixed_plan) as store:
         store.lock()
         recovered = store.recover()
         pending = store.pending()

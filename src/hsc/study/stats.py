@@ -68,7 +68,8 @@ FAILED_TIME_POLICIES = ("duration", "exclude")
 
 
 def study_frame(trials: list[dict[str, Any]], ratings: list[dict[str, Any]] | None = None,
-                failed_time: str = "duration") -> pd.DataFrame:
+                failed_time: str = "duration", failed_metrics: tuple[str, ...] = ("completion_time",)
+                ) -> pd.DataFrame:
     """One row per (subject, condition, autonomy level) of the analysed (non-practice, done) trials:
     factor levels, ``autonomy`` (the trial's level, "" when the study has one; hsc.study.design),
     ``success`` (0/1), every numeric metric, and ``effectiveness`` from the ratings.
@@ -77,7 +78,10 @@ def study_frame(trials: list[dict[str, Any]], ratings: list[dict[str, Any]] | No
     uses the time the trial lasted (metric ``duration``) instead, so every subject keeps all
     eight cells (the paper's completion-time ANOVA has df2 = N - 1 = 14 with a 92 % success rate,
     so no subject was left out); ``"exclude"`` leaves it missing, and the ANOVA then drops that
-    subject. Column ``completion_substituted`` marks the substituted values."""
+    subject. ``failed_metrics`` other than the completion time (e.g. ``path_length``) are left out
+    of an unsuccessful trial under ``"exclude"`` too (successful trials only) and kept under
+    ``"duration"`` (the path the trial made while it lasted). Column ``completion_substituted``
+    marks the substituted values."""
     if failed_time not in FAILED_TIME_POLICIES:
         raise ValueError(f"failed_time must be one of {FAILED_TIME_POLICIES}, got {failed_time!r}")
     rows = []
@@ -98,6 +102,10 @@ def study_frame(trials: list[dict[str, Any]], ratings: list[dict[str, Any]] | No
             substitute = row.get("duration", math.nan) if failed_time == "duration" else math.nan
             row["completion_time"] = substitute if math.isfinite(substitute) else math.nan
             row["completion_substituted"] = float(math.isfinite(row["completion_time"]))
+            if failed_time == "exclude":
+                for name in failed_metrics:
+                    if name in row:
+                        row[name] = math.nan
         rows.append(row)
     columns = ["subject", "condition", *FACTORS]
     frame = pd.DataFrame(rows, columns=None if rows else columns)

@@ -20,6 +20,7 @@ from hsc.study.design import LATIN_SQUARE
 from hsc.study.store.config import StudyConfig
 from hsc.study.store.errors import StudyFolderError
 from hsc.study.store.folder import fsync_dir, transaction
+from hsc.study.store.plan_records import CREATION_REASON, insert_plan
 from hsc.study.store.schema import (
     CREATING_SUFFIX,
     DB_FILE,
@@ -98,8 +99,8 @@ def build_database(folder: Path, fill: Callable[[sqlite3.Connection], None]) -> 
         raise StudyFolderError(f"cannot create the study folder {folder}: {exc.strerror or exc}") from exc
 
 
-def fill_simulated(conn: sqlite3.Connection, config: StudyConfig) -> None:
-    """Schema, study row, subjects and the planned trials of a new simulated study."""
+def fill_simulated(conn: sqlite3.Connection, config: StudyConfig, plan_text: str) -> None:
+    """Schema, study row, analysis plan, subjects and the planned trials of a new simulated study."""
     create_schema(conn)
     conn.execute(
         "INSERT INTO study (id, schema_version, kind, created, package_version, study_seed, seed_scheme, "
@@ -108,6 +109,7 @@ def fill_simulated(conn: sqlite3.Connection, config: StudyConfig) -> None:
         (SCHEMA_VERSION, now_utc(), config.package_version, config.seed, config.seed_scheme, config.subjects,
          int(config.practice), config.timeout, config.params_toml, config.param_hash, config.layout,
          config.layout_hash, config.rates_json, config.trial_fn, ",".join(config.autonomy_levels) or None))
+    insert_plan(conn, plan_text, CREATION_REASON, 0, None)
     design = config.design
     for subject in range(design.subjects):
         conn.execute("INSERT INTO subjects (subject, label, latin_row, source) VALUES (?, ?, ?, ?)",
@@ -119,8 +121,9 @@ def fill_simulated(conn: sqlite3.Connection, config: StudyConfig) -> None:
          for t in design.trials()])
 
 
-def fill_imported(conn: sqlite3.Connection, package_version: str) -> None:
-    """Schema and study row of a new study of real participants (the import adds the rest)."""
+def fill_imported(conn: sqlite3.Connection, package_version: str, plan_text: str) -> None:
+    """Schema, study row and analysis plan of a new study of real participants (the import adds the rest)."""
     create_schema(conn)
     conn.execute("INSERT INTO study (id, schema_version, kind, created, package_version) "
                  "VALUES (1, ?, 'imported', ?, ?)", (SCHEMA_VERSION, now_utc(), package_version))
+    insert_plan(conn, plan_text, CREATION_REASON, 0, None)

@@ -90,11 +90,30 @@ CREATE TABLE runs (
     wall_time REAL
 );
 """
+PLAN_TABLE = "analysis_plan"  # absent in folders made before analysis plans existed
+PLAN_TABLE_SQL = """
+CREATE TABLE IF NOT EXISTS analysis_plan (
+    id INTEGER PRIMARY KEY,
+    recorded TEXT NOT NULL,          -- UTC ISO 8601
+    sha256 TEXT NOT NULL,            -- of plan_toml
+    plan_toml TEXT NOT NULL,         -- the plan's full text (analysis-plan.toml is its copy)
+    previous_sha256 TEXT,            -- the plan it replaced (NULL: fixed at creation)
+    trials_done INTEGER NOT NULL,    -- trials done when it was recorded
+    reason TEXT NOT NULL
+);
+"""
+SCHEMA += PLAN_TABLE_SQL
 
 
 def has_column(conn: sqlite3.Connection, table: str, column: str) -> bool:
     """Whether ``table`` has ``column`` (folders made before a column was added lack it)."""
     return any(row[1] == column for row in conn.execute(f"PRAGMA table_info({table})"))
+
+
+def has_table(conn: sqlite3.Connection, table: str) -> bool:
+    """Whether the database has ``table`` (folders made before a table was added lack it)."""
+    return conn.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?", (table,)).fetchone() \
+        is not None
 
 
 def now_utc() -> str:

@@ -5,18 +5,22 @@ from __future__ import annotations
 
 import sqlite3
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import hsc.study.store.creation as creation  # modules, not the package: it imports this one
 import hsc.study.store.recovery as recovery
 from hsc.study.store.config import StudyConfig
 from hsc.study.store.errors import StudyFolderError
 from hsc.study.store.folder import connect
+from hsc.study.store.plan_records import PlanRecords
 from hsc.study.store.records import TrialRecords
 from hsc.study.store.schema import DB_FILE
 
+if TYPE_CHECKING:
+    from hsc.study.plan import AnalysisPlan
 
-class StudyStore(TrialRecords):
+
+class StudyStore(TrialRecords, PlanRecords):
     """Access to one study folder. Open with :meth:`create_simulated`, :meth:`create_imported`
     or :meth:`open`; use as a context manager (closes the connection)."""
 
@@ -43,32 +47,51 @@ class StudyStore(TrialRecords):
         return cls(folder, conn)
 
     @classmethod
-    def create_simulated(cls, folder: str | Path, config: StudyConfig) -> StudyStore:
-        """Open the folder of a simulated study, creating it (with all trials pending) if new.
-        An existing folder must have been made with the same ``config``."""
+    def create_simulated(cls, folder: str | Path, config: StudyConfig, plan: AnalysisPlan | None = None
+                         ) -> StudyStore:
+        """Open the folder of a simulated study, creating it (with all trials pending and its analysis
+        plan, default: the shipped one) if new. An existing folder must have been made with the same
+        ``config``; a ``plan`` other than the folder's is taken only while no trial is done
+        (:meth:`adopt_plan`)."""
         folder = Path(folder)
+        fixed = plan if plan is not None else _default_plan()
         if not creation.is_created(folder):
-            creation.build_database(folder, lambda conn: creation.fill_simulated(conn, config))
+            creation.build_database(folder, lambda conn: creation.fill_simulated(conn, config, fixed.text))
         store = cls.open(folder)
         try:
             store.check_config(config)
+            store.adopt_plan(plan)
         except BaseException:
             store.close()
             raise
         return store
 
     @classmethod
-    def create_imported(cls, folder: str | Path, package_version: str) -> StudyStore:
-        """Open the folder of a study of real participants, creating it if new."""
+    def create_imported(cls, folder: str | Path, package_version: str, plan: AnalysisPlan | None = None
+                        ) -> StudyStore:
+        """Open the folder of a study of real participants, creating it (with its analysis plan) if new."""
         folder = Path(folder)
+        fixed = plan if plan is not None else _default_plan()
         if not creation.is_created(folder):
-            creation.build_database(folder, lambda conn: creation.fill_imported(conn, package_version))
+            creation.build_database(folder, lambda conn: creation.fill_imported(conn, package_version, fixed.text))
         store = cls.open(folder)
-        if store.kind != "imported":
+        try:
+            if store.kind != "imported":
+                raise StudyFolderError(f"{folder} holds a simulated study; import real participants into a folder "
+                                       "of their own")
+            store.adopt_plan(plan)
+        except BaseException:
             store.close()
-            raise StudyFolderError(f"{folder} holds a simulated study; import real participants into a folder "
-                                   "of their own")
+            raise
         return store
+
+    def adopt_plan(self, plan: AnalysisPlan | None) -> None:
+        """At creation or resume: the folder's plan file is (re)written from the database, and a
+        ``plan`` given by the caller replaces the folder's only while no trial is done (the change
+        is recorded); afterwards it is refused (AnalysisPlanError)."""
+        if plan is not None:
+            self.replace_plan(plan, "", allow_change=False)
+        self.check_plan_file()
 
     # ----------------------------------------------------------------- identity
 
@@ -106,3 +129,9 @@ class StudyStore(TrialRecords):
         """Make the folder consistent before a (re)start; returns what was cleaned up
         (:func:`hsc.study.store.recovery.recover`)."""
         return recovery.recover(self)
+
+
+def _default_plan() -> AnalysisPlan:
+    from hsc.study.plan import default_plan
+
+    return default_plan()
