@@ -22,25 +22,20 @@ def _robust(count_model: dict[str, Any] | None = None, tie_share: float = 0.1) -
              "dz": 1.2, "dz_ci_low": 0.5, "dz_ci_high": float("inf")},
             {"effect": "H", "label": "haptics", "eta_p2": 0.01, "eta_ci_low": 0.0, "eta_ci_high": 0.2,
              "dz": 0.1, "dz_ci_low": -0.4, "dz_ci_high": 0.6}]},
-        "posthoc": {"pairs": [
-            {"a": "T", "b": "S", "mean_diff": -1.0, "p_t_holm": 0.01, "p_w_holm": 0.2, "dz": 1.1},
-            {"a": "TH", "b": "SH", "mean_diff": -0.2, "p_t_holm": 0.5, "p_w_holm": None, "dz": 0.2},
-            {"a": "TR", "b": "SR", "mean_diff": -0.7, "p_t_holm": None, "p_w_holm": 0.03, "dz": 0.9}]},
         "count_model": count_model}}
 
 
-def test_robust_section_rows_notes_and_significant_pairs() -> None:
+def test_robust_section_rows_and_notes() -> None:
     lines = render_robust({"robust": _robust()})
     text = "\n".join(lines)
-    assert lines[0] == "## Beyond the paper's ANOVA" and "### collisions" in lines
+    assert lines[0] == "## Beyond the paper's ANOVA (exploratory)" and "### collisions" in lines
+    assert "without correction for multiplicity" in lines[2]
     assert "| shared control | 12.3, p < 0.001 *** | -1.5 [-2.25, -0.75], p 0.020 * | 0.4 [0.1, 0.6] | " \
            "1.2 [0.5, inf] |" in lines
     assert "| haptics | - | - | 0.01 [0, 0.2] | 0.1 [-0.4, 0.6] |" in lines  # no ART or LMM row for it
     assert "LMM variances: subject 0.125, residual 0.5." in lines
     assert "Note: aligned ranks of 16 subjects" in lines and "Note: REML converged" in lines
-    assert "Post-hoc pairs significant after Holm (paired t or Wilcoxon): 2 of 3." in lines
-    assert "| T vs S | -1 | 0.010 | 0.200 | 1.1 |" in lines
-    assert "| TR vs SR | -0.7 | - | 0.030 | 0.9 |" in lines and "TH vs SH" not in text
+    assert "Post-hoc" not in text  # the post-hoc pairs are the plan's one declared test (report_plan)
     assert "tied" not in text and "Count model" not in text
 
 

@@ -108,18 +108,48 @@ def test_holm_matches_statsmodels() -> None:
 
 
 def test_posthoc_matches_pingouin_pairwise_tests() -> None:
+    """Each of the two post-hoc tests a plan may declare, alone: its p and Holm p over the 28 pairs
+    agree with pingouin's (paired t: parametric, Wilcoxon: not)."""
     frame = _frame(seed=1)
-    ours = {(r["a"], r["b"]): r for r in robust.posthoc(frame, "completion_time")["pairs"]}
-    assert len(ours) == 28
-    for parametric, key in ((True, "p_t"), (False, "p_w")):
+    for parametric, test in ((True, "t"), (False, "wilcoxon")):
+        res_ours = robust.posthoc(frame, "completion_time", test)
+        assert res_ours["test"] == test
+        ours = {(r["a"], r["b"]): r for r in res_ours["pairs"]}
+        assert len(ours) == 28 and all(set(r) == {"a", "b", "mean_diff", "statistic", "p", "p_holm", "dz"}
+                                       for r in ours.values())  # one test's numbers, not both
         res = pg.pairwise_tests(data=frame, dv="completion_time", within="condition", subject="subject",
                                 padjust="holm", parametric=parametric)
         for _, row in res.iterrows():
             pair = (row["A"], row["B"]) if (row["A"], row["B"]) in ours else (row["B"], row["A"])
             p_unc = row["p_unc"] if "p_unc" in row else row["p-unc"]  # pingouin renamed the columns in 0.6
             p_corr = row["p_corr"] if "p_corr" in row else row["p-corr"]
-            assert ours[pair][key] == pytest.approx(float(p_unc), rel=1e-6)
-            assert ours[pair][key + "_holm"] == pytest.approx(float(p_corr), rel=1e-6)
+            assert ours[pair]["p"] == pytest.approx(float(p_unc), rel=1e-6)
+            assert ours[pair]["p_holm"] == pytest.approx(float(p_corr), rel=1e-6)
+    with pytest.raises(ValueError, match="post-hoc test"):
+        robust.posthoc(frame, "completion_time", "both")
+
+
+def test_art_ties_values_equal_but_for_floating_point_noise() -> None:
+    """Aligned values that differ by 1e-12 (round-off of the cell-mean arithmetic) tie, as in ARTool,
+    which rounds to 8 decimals before ranking; unrounded they would get distinct ranks."""
+    a = np.array([[0.3, 0.1 + 0.2, 1.0, 1.0 + 1e-12], [2.0, 2.0 - 1e-12, 5.0, 0.3 + 3e-13]])
+    assert len(np.unique(a)) > len(np.unique(np.round(a, 8)))  # the noise is there
+    ranks = robust.art_ranks(a)
+    assert ranks.shape == a.shape
+    assert ranks[0, 0] == ranks[0, 1] == ranks[1, 3]  # 0.3, 0.1 + 0.2, 0.3 + 3e-13: one tie of three
+    assert ranks[0, 2] == ranks[0, 3] and ranks[1, 0] == ranks[1, 1]
+    np.testing.assert_array_equal(ranks, sps.rankdata(np.round(a, 8)).reshape(a.shape))
+    # in the ART itself: a metric on a grid of exact values, shifted by noise of 1e-12 in some cells,
+    # gives the same F values as without the noise (counts with many ties, e.g. collisions)
+    frame = _frame(seed=5)
+    frame["collisions"] = frame["collisions"].astype(float)
+    noisy = frame.copy()
+    rng = np.random.default_rng(0)
+    noisy["collisions"] = noisy["collisions"] + rng.choice([0.0, 1e-12, -1e-12], size=len(noisy))
+    clean = {e["effect"]: e["F"] for e in robust.art_anova(frame, "collisions")["effects"]}
+    shaken = {e["effect"]: e["F"] for e in robust.art_anova(noisy, "collisions")["effects"]}
+    for effect, F in clean.items():
+        assert shaken[effect] == pytest.approx(F, rel=1e-9), effect
 
 
 def test_mixed_model_matches_the_balanced_moment_estimators() -> None:
@@ -144,6 +174,34 @@ def test_mixed_model_matches_the_balanced_moment_estimators() -> None:
     assert res["variance"]["subject"] == pytest.approx(max(0.0, (ms_subj - ms_res) / 8.0), rel=1e-3, abs=1e-6)
     control = est["control"]
     assert control["ci_low"] < control["estimate"] < control["ci_high"] and control["p"] < 0.001
+
+
+def test_mixed_model_p_values_are_likelihood_ratio_tests_of_ml_fits() -> None:
+    """Balanced data, random intercept: the ML likelihood splits into a between-subject part (the same
+    with and without a within-subject term) and a within part with sigma^2 = SS_within / (7 n), so the
+    likelihood-ratio statistic of effect E is exactly 7 n ln(1 + SS_E / SS_res) (SS_res: the subject x
+    condition residual; SS_E: E's sum of squares), chi-square with 1 df. The Wald z p values (the old
+    route) differ and must not be what is reported."""
+    frame = _frame(seed=3, n=10, skew=False)
+    res = robust.mixed_model(frame, "completion_time")
+    y = frame.pivot(index="subject", columns="condition", values="completion_time")[NAMES].to_numpy(float)
+    n = y.shape[0]
+    grand, subj, cell = y.mean(), y.mean(axis=1), y.mean(axis=0)
+    ss_res = float(((y - subj[:, None] - cell[None, :] + grand) ** 2).sum())
+    assert 8.0 * float(((subj - grand) ** 2).sum()) / n > (ss_res + 1e3) / (7 * n)  # between part not at its bound
+    est = {e["effect"]: e for e in res["effects"]}
+    differs = 0
+    for effect in robust.EFFECTS:
+        w = np.prod([robust.SIGNS[f] for f in effect], axis=0)
+        ss_effect = n * float((y @ w).mean()) ** 2 / 8.0
+        lr = 7 * n * math.log1p(ss_effect / ss_res)
+        e = est[":".join(effect)]
+        assert e["lr"] == pytest.approx(lr, rel=1e-4, abs=1e-6), effect
+        assert e["p"] == pytest.approx(float(sps.chi2.sf(lr, 1)), rel=1e-3, abs=1e-12), effect
+        assert e["df"] == 1.0
+        differs += abs(e["p_wald"] - e["p"]) > 0.1 * e["p"]
+    assert differs >= 3
+    assert "likelihood-ratio" in res["method"]
 
 
 def _poisson_sandwich(y: np.ndarray, X: np.ndarray, groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
