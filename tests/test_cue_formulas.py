@@ -173,11 +173,15 @@ def test_each_cue_matches_its_equation(systems, params_name: str, mode: Mode, vi
     condition = hsc.Condition.parse("THR" if mode is Mode.TELEOP else "SHR")
     rng = np.random.default_rng(hash((params_name, mode.value, view)) % 2**32)
     checked = 0
-    for q_a, q_b in configurations(system, 6, seed=11 + checked):
+    for q_a, q_b in configurations(system, 12, seed=11):
+        if checked == 6:
+            break
         J, J_inv, grad_a, T_tool = expected_terms(system, q_a, q_b)
         observation = observation_for(system, mode, q_a, q_b, rng)
         controller = hsc.SharedController(system, condition, R_world_master=R_view, device=UNSATURATED)
         command = controller.step(observation, rng.normal(0.0, 0.01, 6))
+        if ControlStatus.A_AUTONOMY_YIELDED in command.status:
+            continue  # near a joint limit the law yields (test_joint_limit_yield.py checks that cue)
         assert command.mode is mode
         assert ControlStatus.A_NEAR_SINGULAR not in command.status
         wrench = J_inv.T @ grad_a  # J_A^-T grad_qA H, world axes at the TCP

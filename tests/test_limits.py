@@ -497,10 +497,14 @@ def _law_one_step_at_a_time(controller, obs, u_m, law):
     kin_a, kin_b = system.arm_a.kinematics(obs.q_a), system.arm_b.kinematics(obs.q_b)
     g = system.cost.evaluate(kin_a, kin_b).grad_a
 
+    box = controller._joint_box(obs.q_a)  # the speeds toward the joint limits the law yields to
+
     def law_at(u, grad):
-        return operator_arm_command(law, kin_a, u, obs.object_a, grad, system.arm_a.qdot_max, params)
+        return operator_arm_command(law, kin_a, u, obs.object_a, grad, system.arm_a.qdot_max, params,
+                                    joint_box=box)
 
     a, grad_law, descent_limited = law_at(u_m, g), g, False
+    first = a  # the stiffness bound's channel is the first evaluation's (one batch of difference steps)
     if law is Mode.FAR:
         rot = a.inverse[:, 3:]
         d = rot @ (rot.T @ g)
@@ -510,13 +514,15 @@ def _law_one_step_at_a_time(controller, obs, u_m, law):
         if factor < 1.0:
             grad_law, descent_limited = factor * g, True
             a = law_at(u_m, grad_law)
-    raw = guidance_force(law, a, g, params.k_M)
-    G, k = channel_map(law, a, params, None, False)
+    G, k = channel_map(law, first, params, None, False)
     K = rendered_stiffness(G, lambda Q: np.array([system.cost.grad_a_at(q, kin_b) for q in Q]), g, obs.q_a,
                            params.k_M / k)
     S, limited = channel_scaling(K, controller._stiffness_bound)
     if limited:
-        a, raw = law_at(S @ u_m, grad_law), S.T @ raw
+        a = law_at(S @ u_m, grad_law)
+    raw = guidance_force(law, a, g, params.k_M)  # the adjoint of the commanding evaluation's map
+    if limited:
+        raw = S.T @ raw
     return a.qdot, raw, S if limited else None, descent_limited
 
 

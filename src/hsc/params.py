@@ -226,6 +226,11 @@ class ControlParams:
     # Panda's figure / 10 (3750 -> 375, 7500 -> 750), which a 1 kHz interpolator of 100 Hz commands needs.
     # Off with limit_joint_rates = false (the laws as printed).
     limit_joint_rates: bool = True
+    # Shared control yields to the joint limits (hsc.control.joint_limit_yield; docs/control.md, "Yielding to
+    # the joint limits", a deviation from the paper): where the rate limiter would cap a joint of arm A before
+    # its limit, the command is solved again with the operator's part first and the autonomous part in what is
+    # left (saturation in the null space). Needs limit_joint_rates; false: the laws as printed.
+    joint_limit_yield: bool = True
     acceleration_limit_a: tuple[float, ...] = (7.5, 7.5, 7.5, 15.0, 15.0, 15.0)
     acceleration_limit_b: tuple[float, ...] = (7.5, 7.5, 7.5, 15.0, 15.0, 15.0)
     jerk_limit_a: tuple[float, ...] = (375.0, 375.0, 375.0, 750.0, 750.0, 750.0)

@@ -29,6 +29,7 @@ from hsc.control.autonomy import autonomy_level
 from hsc.control.guard import all_finite, bounded_vector, check_feature, guard_outputs
 from hsc.control.guidance import guidance_force, saturated
 from hsc.control.interface_map import InterfaceMap, interface_map
+from hsc.control.joint_limit_yield import JointBlock, joint_blocks
 from hsc.control.limits import (
     ACCELERATION_LIMITED,
     JERK_LIMITED,
@@ -131,6 +132,9 @@ class Command:
     # the map of eq 8, 11 or 13 arm A's law applied to u_m (hsc.control.interface_map); in a guarded
     # tick that of the phase, without this tick's null-space basis
     interface: InterfaceMap | None = None
+    # the joints of arm A at a limit this tick and the commanded master axes each blocks
+    # (hsc.control.joint_limit_yield.JointBlock; empty when no joint's speed toward its limit is capped)
+    blocks: tuple[JointBlock, ...] = ()
 
 
 class SharedController:
@@ -190,6 +194,10 @@ class SharedController:
                 self.limiters[name] = JointRateLimiter(acc, jerk, arm.qdot_max, self.control_period,
                                                        arm.q_min, arm.q_max)
         self._stiffness_bound = stiffness_bound(p, self.control_period)
+        limiter_a = self.limiters.get("a")
+        # the box of joint speeds toward A's limits that shared control yields to (needs the rate limiter's caps)
+        self._yields = (p.joint_limit_yield and condition.shared_control and limiter_a is not None
+                        and limiter_a.q_min is not None)
 
     def reset(self) -> None:
         """Forget the phase and the rate limiters' history (both arms at rest)."""
@@ -235,8 +243,9 @@ class SharedController:
         R_object = None
         if law is Mode.NEAR and self.autonomy.roll and observation.object_a_rotation is not None:
             R_object = rotation_matrix(observation.object_a_rotation, "observation.object_a_rotation")
+        box = self._joint_box(observation.q_a)
         a = operator_arm_command(law, kin_a, u_m, p_object, cost.grad_a, system.arm_a.qdot_max, self.params,
-                                 self.R_world_master, held, self.autonomy, R_object)
+                                 self.R_world_master, held, self.autonomy, R_object, box)
         too_close = bool(a.status.value & _A_TARGET_TOO_CLOSE)
         # A (and so G, d) does not depend on u_m or on the descended gradient: the descent's and the
         # stiffness bound's difference steps of grad_qA H are known from this first command, in one batch
@@ -252,22 +261,26 @@ class SharedController:
             grad_law = factor * cost.grad_a
             status |= _A_DESCENT_STEP_LIMITED
         S = None
+        if self.condition.haptics and channel is not None:
+            S = self._channel_scaling(channel, grads[first:], cost.grad_a)
+            if S is not None:
+                status |= _CUE_STIFFNESS_LIMITED
+        if factor < 1.0 or S is not None:  # the law again, with the limited descent and through S
+            a = operator_arm_command(law, kin_a, u_m if S is None else S @ u_m, p_object, grad_law,
+                                     system.arm_a.qdot_max, self.params, self.R_world_master, held, self.autonomy,
+                                     R_object, box)
         if self.condition.haptics:
+            # the cue is the adjoint of the map of u_m of the evaluation that commands the arm: the paper's map
+            # is the same in both (A does not depend on u_m or the gradient), a law that yielded to a joint
+            # limit has its own (its saturated joints depend on both)
             raw = guidance_force(law, a, cost.grad_a, self.params.k_M, self.R_world_master)
-            if channel is not None:
-                S = self._channel_scaling(channel, grads[first:], cost.grad_a)
-                if S is not None:
-                    raw = S.T @ raw  # the slave gets S u_m and the cue is S^T f: the same map G S (eqs 21-23)
-                    status |= _CUE_STIFFNESS_LIMITED
+            if S is not None:
+                raw = S.T @ raw  # the slave gets S u_m and the cue is S^T f: the same map G S (eqs 21-23)
             force, clamped = saturated(raw, self._caps)
             if clamped:
                 status |= _FORCE_SATURATED
         else:
             raw = force = np.zeros(6)
-        if factor < 1.0 or S is not None:  # the law again, with the limited descent and through S
-            a = operator_arm_command(law, kin_a, u_m if S is None else S @ u_m, p_object, grad_law,
-                                     system.arm_a.qdot_max, self.params, self.R_world_master, held, self.autonomy,
-                                     R_object)
         qdot_a, qdot_b = a.qdot, b.qdot
         safe = guard_outputs(qdot_a, qdot_b, force)  # H and the gradients were checked above
         if safe is not None:  # a non-finite intermediate or output: stop demand, no cue (hsc.control.guard)
@@ -284,7 +297,7 @@ class SharedController:
         return Command(qdot_a, qdot_b, force, mode, status,
                        self._locked_axes(law, bool(a.status.value & _A_TARGET_TOO_CLOSE)),
                        cost, feature, a.distance, raw, kin_a.T_world_tool, kin_b.T_world_tool, a.qdot, b.qdot, S,
-                       applied)
+                       applied, self._blocks(law, a, u_m if S is None else S @ u_m, observation.q_a))
 
     def _guarded(self, observation: Observation, kin_a: ArmKinematics, kin_b: ArmKinematics, cost: CostEvaluation,
                  status: int) -> Command:
@@ -301,6 +314,35 @@ class SharedController:
                        float("nan"), force, kin_a.T_world_tool, kin_b.T_world_tool, np.zeros_like(qdot_a),
                        np.zeros_like(qdot_b), None,
                        interface_map(law, self.params, self.R_world_master, selection=self.autonomy.selection))
+
+    def _joint_box(self, q_a: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(lo, hi) (n_a,) [rad/s]: the speeds toward A's joint limits the rate limiter allows at q_a
+        (JointRateLimiter.braking_caps), or None when shared control does not yield (hsc.control.joint_limit_yield)."""
+        if not self._yields:
+            return None
+        up, down = self.limiters["a"].braking_caps(np.asarray(q_a, dtype=float))
+        return -down, up
+
+    def _blocks(self, law: Mode, a: OperatorCommand, u_m: np.ndarray, q_a: np.ndarray) -> tuple[JointBlock, ...]:
+        """The joints of A at a limit and the commanded axes each blocks: from the yielded law (shared
+        control), or, for eq 8 (and shared control that does not yield), the joints whose law speed leaves
+        the braking box, with the axes that push them there."""
+        names = self.system.arm_a.joint_names
+        limit_yield = a.limit_yield
+        if limit_yield is not None:
+            return joint_blocks(names, limit_yield.saturated, limit_yield.sides, limit_yield.operator_map, u_m,
+                                limit_yield.shortfall, True)
+        limiter = self.limiters.get("a")
+        if limiter is None or limiter.q_min is None:
+            return ()
+        up, down = limiter.braking_caps(np.asarray(q_a, dtype=float))
+        qdot = a.qdot
+        over = np.flatnonzero((qdot > up + 1e-9) | (qdot < -down - 1e-9))
+        if over.size == 0:
+            return ()
+        G, _k = channel_map(law, a, self.params, self.R_world_master, bool(a.status.value & _A_TARGET_TOO_CLOSE))
+        sides = tuple(1 if qdot[j] > 0 else -1 for j in over)
+        return joint_blocks(names, tuple(int(j) for j in over), sides, G, u_m, None, False)
 
     def _law(self, mode: Mode) -> Mode:
         """The law arm A runs in phase ``mode``: the phase's, except eq 8 near the object at autonomy level none."""

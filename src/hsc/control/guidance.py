@@ -23,7 +23,15 @@ from hsc.control.status import Mode
 
 def guidance_force(mode: Mode, command: OperatorCommand, grad_qa_H: np.ndarray, k_M: float,
                    R_world_master: np.ndarray | None = None) -> np.ndarray:
-    """Unsaturated cue f_m (6,) [N, N m] in the master frame (view: identity if None)."""
+    """Unsaturated cue f_m (6,) [N, N m] in the master frame (view: identity if None).
+
+    When the law yielded to a joint limit (``command.limit_yield``), its map of the master twist is X M
+    (hsc.control.joint_limit_yield) and the cue is that map's adjoint, -(k_M / k) (X M)^T grad_qA H, k the
+    phase's gain (k_A2 near and in the near fallback, k_A1 far): law and cue keep one map (eqs 21-23).
+    """
+    if command.limit_yield is not None and mode is not Mode.TELEOP:
+        limit_yield = command.limit_yield
+        return -(k_M / limit_yield.gain) * (limit_yield.operator_map.T @ grad_qa_H)
     wrench_world = command.inverse.T @ grad_qa_H  # J_A^-T grad H: wrench at the TCP, world axes
     if mode is Mode.NEAR and command.N_world is not None:
         selection = SELECTION if command.selection is None else command.selection

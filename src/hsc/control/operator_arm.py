@@ -16,7 +16,9 @@ import numpy as np
 
 from hsc.arm import ArmKinematics
 from hsc.control import _operator_arm_kernels
+from hsc.control._kinematic_kernels import scale_to_limits
 from hsc.control.autonomy import DEFAULT_AUTONOMY, AutonomyLevel, autonomy_level
+from hsc.control.joint_limit_yield import BLOCK_SHARE, LimitYield, yield_to_joint_limits
 from hsc.control.status import ControlStatus, Mode
 from hsc.errors import InvalidConfiguration, InvalidParameter
 from hsc.geometry import skew
@@ -129,6 +131,9 @@ class OperatorCommand:
     status: ControlStatus
     # Lambda_l (4, 6) of the autonomy level applied with N_world (hsc.control.autonomy); None with N_world
     selection: np.ndarray | None = None
+    # the command re-solved so the autonomous part yields to the joint limits (hsc.control.joint_limit_yield);
+    # None: the paper's law. Its operator_map (n_a, 6) is then the law's map of u_m, which the cue transposes.
+    limit_yield: LimitYield | None = None
 
 
 _MODE_CODE = {Mode.TELEOP: _operator_arm_kernels.MODE_TELEOP, Mode.FAR: _operator_arm_kernels.MODE_FAR,
@@ -139,13 +144,17 @@ _PAPER_COMPONENTS = _PAPER_LEVEL.components
 _A_NEAR_SINGULAR = ControlStatus.A_NEAR_SINGULAR.value
 _A_TARGET_TOO_CLOSE = ControlStatus.A_TARGET_TOO_CLOSE.value
 _A_VELOCITY_SCALED = ControlStatus.A_VELOCITY_SCALED.value
+_A_AUTONOMY_YIELDED = ControlStatus.A_AUTONOMY_YIELDED.value
+_A_COMMAND_BLOCKED = ControlStatus.A_COMMAND_BLOCKED.value
+_TRANSLATION_COLUMNS = np.array([True, True, True, False, False, False])
 
 
 def operator_arm_command(mode: Mode, kin_a: ArmKinematics, u_m: np.ndarray, p_world_object: np.ndarray,
                          grad_qa_H: np.ndarray, qdot_max: np.ndarray, params: ControlParams,
                          R_world_master: np.ndarray | None = None, object_held: bool = False,
                          level: AutonomyLevel | None = None,
-                         R_world_object: np.ndarray | None = None) -> OperatorCommand:
+                         R_world_object: np.ndarray | None = None,
+                         joint_box: tuple[np.ndarray, np.ndarray] | None = None) -> OperatorCommand:
     """Eq 8 (TELEOP), eq 11 (NEAR) or eq 13 (FAR) for one control tick (view: identity if None).
 
     With T = blockdiag(R_world_master, R_world_master), A the damped inverse of J_A, p and d
@@ -157,7 +166,11 @@ def operator_arm_command(mode: Mode, kin_a: ArmKinematics, u_m: np.ndarray, p_wo
                                                                   (eq 11, N of eq 12, the ``level``'s Lambda_l)
                 (d < params.hold_distance, or ``object_held``: u = k_A2 S T u_m, A_TARGET_TOO_CLOSE)
 
-    and qdot = A u, scaled to the joint limits. ``level`` (default: the paper's pointing level) is a
+    and qdot = A u, scaled to the joint limits. With ``joint_box`` (lo, hi) (n_a,) [rad/s], the speeds
+    toward the joint limits the rate limiter allows (``JointRateLimiter.braking_caps``), a shared-control
+    command A u outside the box is solved again so that the autonomous part yields first
+    (hsc.control.joint_limit_yield; A_AUTONOMY_YIELDED, A_COMMAND_BLOCKED when the operator's part is cut
+    too); eq 8 has no autonomous part and is left as it is. ``level`` (default: the paper's pointing level) is a
     level with pointing (the caller runs ``none`` as TELEOP); its roll needs ``R_world_object`` (3, 3),
     the object's orientation in the world. The arithmetic runs in one compiled call
     (_operator_arm_kernels.operator_arm, built from the kernels behind bearing, alignment_twist and
@@ -186,5 +199,44 @@ def operator_arm_command(mode: Mode, kin_a: ArmKinematics, u_m: np.ndarray, p_wo
     status = ((_A_NEAR_SINGULAR if damped else 0) | (_A_TARGET_TOO_CLOSE if too_close else 0)
               | (_A_VELOCITY_SCALED if scaled else 0))
     near = mode is Mode.NEAR and not too_close
+    limit_yield = None
+    if joint_box is not None and mode is not Mode.TELEOP:
+        basis, operator_columns, M, gain = _task_basis(near, N_world, kin_a.T_world_tool, p, d, components, R,
+                                                       params, mode)
+        limit_yield = yield_to_joint_limits(kin_a.J_tool, basis, operator_columns, M, u, A @ u, *joint_box, gain)
+        if limit_yield is not None:
+            qdot, scaled = scale_to_limits(limit_yield.qdot, _f64(qdot_max))
+            status = (status & ~_A_VELOCITY_SCALED) | (_A_VELOCITY_SCALED if scaled else 0) | _A_AUTONOMY_YIELDED
+            commanded = np.abs(_f64(u_m)) * (M.any(axis=0))
+            if np.any(np.abs(limit_yield.shortfall) >= BLOCK_SHARE * np.maximum(commanded, 1e-9)):
+                status |= _A_COMMAND_BLOCKED
     return OperatorCommand(qdot, u, A, N_world if near else None, p, d, ControlStatus(status),
-                           level.selection if near else None)
+                           level.selection if near else None, limit_yield)
+
+
+def _task_basis(near: bool, N_world: np.ndarray, T_world_gripper: np.ndarray, p: np.ndarray, d: float,
+                components: np.ndarray, R_world_master: np.ndarray, params: ControlParams,
+                mode: Mode) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(E (6, 6), operator columns (6,) bool, M (m1, 6), its gain k) of hsc.control.joint_limit_yield for this law.
+
+    Near (eq 11): E = [N_w, T_g L_p^T t1, T_g L_p^T t2], the null space of eq 12 and the two directions
+    of the pointing task (t1, t2 a basis across p; L_p^T t = [-t / d; -p x t] in G); the operator drives
+    the columns of N its Lambda_l keeps, with coordinate k_A2 u_m[component]. Far (eq 13) and the near
+    fallback: E = I, the operator drives the translation, k T u_m (k = k_A1 far, k_A2 in the fallback).
+    """
+    if near:
+        t1 = np.cross(p, [1.0, 0.0, 0.0] if abs(p[0]) < 0.9 else [0.0, 1.0, 0.0])
+        t1 /= np.linalg.norm(t1)
+        t2 = np.cross(p, t1)
+        R_g = T_world_gripper[:3, :3]
+        pointing = [np.concatenate([R_g @ (-t / d), R_g @ (-np.cross(p, t))]) for t in (t1, t2)]
+        basis = np.column_stack([N_world, *pointing])
+        kept = [int(c) for c in components if c >= 0]
+        operator_columns = np.array([c >= 0 for c in components] + [False, False])
+        M = np.zeros((len(kept), 6))
+        M[np.arange(len(kept)), kept] = params.k_A2
+        return basis, operator_columns, M, params.k_A2
+    k = params.k_A1 if mode is Mode.FAR else params.k_A2
+    M = np.zeros((3, 6))
+    M[:, :3] = k * R_world_master
+    return np.eye(6), _TRANSLATION_COLUMNS, M, k

@@ -35,6 +35,8 @@ class ControlStatus(enum.IntFlag):
     B_POSITION_BRAKED = enum.auto()
     A_DESCENT_STEP_LIMITED = enum.auto()
     OUTPUT_GUARDED = enum.auto()
+    A_AUTONOMY_YIELDED = enum.auto()
+    A_COMMAND_BLOCKED = enum.auto()
 
     def describe(self) -> list[str]:
         return [_MESSAGES[flag] for flag in ControlStatus if flag and flag in self]
@@ -62,4 +64,8 @@ _MESSAGES = {
                                            "does not overshoot the minimum along it"),
     ControlStatus.OUTPUT_GUARDED: ("a non-finite intermediate or command (H, a gradient, a law's velocities or the "
                                    "cue): zero velocity demand and zero cue this tick (hsc.control.guard)"),
+    ControlStatus.A_AUTONOMY_YIELDED: ("shared control: a joint of arm A near its limit; the autonomous part of the law "
+                                       "yields so the operator's command goes on (hsc.control.joint_limit_yield)"),
+    ControlStatus.A_COMMAND_BLOCKED: ("arm A: a joint limit blocks part of the operator's commanded motion "
+                                      "(Command.blocks names the joint and the master axes)"),
 }

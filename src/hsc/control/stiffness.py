@@ -54,6 +54,8 @@ def channel_map(mode: Mode, command: OperatorCommand, params: ControlParams,
                 R_world_master: np.ndarray | None, too_close: bool) -> tuple[np.ndarray, float]:
     """G (n_a, 6) of the tick's mode and the slave gain k of that channel (module docstring)."""
     A = command.inverse
+    if command.limit_yield is not None and mode is not Mode.TELEOP:  # the law's map after yielding to a limit
+        return command.limit_yield.operator_map, command.limit_yield.gain
     if mode is Mode.NEAR and command.N_world is not None:
         selection = SELECTION if command.selection is None else command.selection  # the autonomy level's
         return params.k_A2 * (A @ (command.N_world @ selection)), params.k_A2
