@@ -22,7 +22,7 @@ def test_an_interrupted_creation_leaves_no_half_made_study(tmp_path: Path, monke
     config = study_config(2, trial_fn=SYNTHETIC)
     original = creation.fill_simulated
 
-    def interrupted(conn, cfg):
+    def interrupted(conn, cfg, plan_text):
         create_schema(conn)
         raise KeyboardInterrupt  # Ctrl-C (or a kill) in the middle of the creation
 

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from hsc.study.design import LATIN_SQUARE
+from hsc.study.plan import PLAN_FILE
 from hsc.study.store.config import StudyConfig
 from hsc.study.store.errors import StudyFolderError
 from hsc.study.store.folder import fsync_dir, transaction
@@ -64,8 +65,9 @@ def build_database(folder: Path, fill: Callable[[sqlite3.Connection], None]) -> 
             Path(f"{db}{suffix}").unlink(missing_ok=True)
     if folder.is_dir() and not db.exists() and any(
             # another creator's files are no foreign content: its temporary database, and the
-            # database and side files it may link and open between our two checks
-            p.name not in (TRIALS_DIR, LOCK_FILE) and not p.name.startswith((f".{DB_FILE}.", DB_FILE))
+            # database, side files and plan file it may link, open and write between our two checks
+            p.name not in (TRIALS_DIR, LOCK_FILE, PLAN_FILE)
+            and not p.name.startswith((f".{DB_FILE}.", DB_FILE, f".{PLAN_FILE}."))
             for p in folder.iterdir()):
         raise StudyFolderError(f"{folder} exists, is not empty and is not a study folder; choose another --out")
     try:

@@ -11,6 +11,8 @@ analysed by the default plan, which the report says was not fixed before the dat
 
 from __future__ import annotations
 
+import os
+import secrets
 import sqlite3
 from pathlib import Path
 from typing import Any
@@ -30,11 +32,18 @@ def insert_plan(conn: sqlite3.Connection, text: str, reason: str, trials_done: i
 
 
 def write_plan_file(folder: Path, text: str) -> Path:
-    """``analysis-plan.toml`` in ``folder``, written atomically."""
-    from hsc.trial_io import atomic_write_bytes
-
+    """``analysis-plan.toml`` in ``folder``, written atomically through a temporary file of this
+    writer's own (two processes opening a new folder at once both write the same text)."""
     path = folder / PLAN_FILE
-    atomic_write_bytes(path, text.encode())
+    tmp = folder / f".{PLAN_FILE}.{os.getpid()}-{secrets.token_hex(6)}.part"
+    try:
+        with open(tmp, "wb") as handle:
+            handle.write(text.encode())
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     fsync_dir(folder)
     return path
 
