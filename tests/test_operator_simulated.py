@@ -68,7 +68,9 @@ def test_operator_yields_to_the_cue_in_transit_only() -> None:
         T_tcp[:3, 3] = p_tcp
         for op in (free, yielding):
             op.reset(device)
-            for k in range(200):
+            # 1.4 s: the felt cue has settled (CUE_REACTION_TIME) and the still scene is not yet seen as a
+            # gripper that does not follow (STUCK_TIME)
+            for k in range(140):
                 op.perceive(0.01 * k, T_tcp, T_cube, 0.085)
                 op.feel(f)
                 op.plan(command, device)

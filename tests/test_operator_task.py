@@ -196,3 +196,47 @@ def test_blocked_operator_backs_off_and_judges_better() -> None:
     assert far[1] == pytest.approx(0.04 * BIAS_LEARNING)
 
 
+
+
+def test_a_gripper_that_moves_elsewhere_is_seen_not_to_follow_and_the_approach_changes() -> None:
+    """The gripper moves, but across the commanded direction: the progress check alone would not see it
+    (it moves), the visual comparison of commanded and seen motion does (FOLLOW_SHARE) and the operator
+    backs off; its next approach aims at a pre-grasp point BACK_OFF_DISTANCE higher (at most MAX_RAISES
+    times), and a block in the descent puts the fingers on the other pair of faces."""
+    from hsc.operator.task import BACK_OFF_DISTANCE, MAX_RAISES, STUCK_EXPECTED, STUCK_TIME
+
+    task = _task("S")
+    start = CUBE + [0.0, 0.0, 0.3]
+    toward = np.array([0.0, 0.0, -0.05])  # [m/s] commanded gripper velocity: straight down
+    sideways = np.array([0.04, 0.0, 0.0])  # [m/s] seen: the gripper slides sideways instead
+    t, blocked = 0.0, False
+    while t < STUCK_TIME + 0.1 and not blocked:
+        p = start + sideways * t
+        goal, _ = _see(task, t, p)
+        u = np.concatenate([toward, np.zeros(3)])
+        blocked = task.blocked(Percept(t, tcp_down(p), cube_pose(), 0.085), goal, u, False)
+        t += 0.02
+    assert blocked and task.phase is Phase.BACK_OFF and task.not_following_count == 1
+    assert STUCK_EXPECTED <= 0.05 * STUCK_TIME  # the window did command enough motion
+    assert task.raises == 1
+    task._enter(Phase.APPROACH)  # backed off
+    goal, _ = _see(task, t, start)
+    np.testing.assert_allclose(goal[2], CUBE[2] + task.profile.approach_height + BACK_OFF_DISTANCE)
+    # the same motion, followed: no block
+    followed = _task("S")
+    t, blocked = 0.0, False
+    while t < 2 * STUCK_TIME:
+        p = start + toward * t
+        goal, _ = _see(followed, t, p)
+        blocked |= followed.blocked(Percept(t, tcp_down(p), cube_pose(), 0.085), goal,
+                                    np.concatenate([toward, np.zeros(3)]), False)
+        t += 0.02
+    assert not blocked and followed.not_following_count == 0
+    # raises stop at MAX_RAISES; then (and after a block in the descent) the other pair of faces
+    for _ in range(MAX_RAISES):  # one more raise, then a quarter turn of the finger axis
+        task._enter(Phase.APPROACH)
+        task._block(Percept(t, tcp_down(start), cube_pose(), 0.085))
+    assert task.raises == MAX_RAISES
+    R_g = tcp_down(start)[:3, :3]
+    x_after = task.grasp_rotation(R_g, cube_pose()[:3, :3])[:, 0]
+    assert abs(float(x_after @ R_g[:, 0])) < 1e-9  # the finger axis a quarter turn from the current one

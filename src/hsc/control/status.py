@@ -64,8 +64,8 @@ _MESSAGES = {
                                            "does not overshoot the minimum along it"),
     ControlStatus.OUTPUT_GUARDED: ("a non-finite intermediate or command (H, a gradient, a law's velocities or the "
                                    "cue): zero velocity demand and zero cue this tick (hsc.control.guard)"),
-    ControlStatus.A_AUTONOMY_YIELDED: ("shared control: a joint of arm A near its limit; the autonomous part of the law "
-                                       "yields so the operator's command goes on (hsc.control.joint_limit_yield)"),
+    ControlStatus.A_AUTONOMY_YIELDED: ("shared control: a joint of arm A near its limit; the autonomous part of the "
+                                       "law yields so the operator's command goes on (hsc.control.joint_limit_yield)"),
     ControlStatus.A_COMMAND_BLOCKED: ("arm A: a joint limit blocks part of the operator's commanded motion "
                                       "(Command.blocks names the joint and the master axes)"),
 }

@@ -26,7 +26,8 @@ from hsc.operator.population import Skill
 from hsc.operator.subject import SubjectProfile
 
 __all__ = ["BACK_OFF_DISTANCE", "BIAS_LEARNING", "CLOSE_MIN_TIME", "CLOSE_SETTLE_RATE", "CLOSE_SETTLE_TIME",
-           "DEPTH_BIAS_RANGE", "DOWN", "DROP_CHECK_HEIGHT", "LIFT_HEIGHT", "MISSED_GRASP_OPENING", "STUCK_EXPECTED",
+           "DEPTH_BIAS_RANGE", "DOWN", "DROP_CHECK_HEIGHT", "FOLLOW_SHARE", "LIFT_HEIGHT", "MAX_RAISES",
+           "MISSED_GRASP_OPENING", "STUCK_EXPECTED",
            "STUCK_PROGRESS", "STUCK_TIME", "GraspTask", "Percept", "Phase", "desired_rotation", "horizontal_unit"]
 
 DEPTH_BIAS_RANGE = 0.15  # [m] closer than this to the cube the depth misjudgement shrinks in proportion
@@ -42,6 +43,9 @@ STUCK_PROGRESS = 0.005  # [m] ... means the arm is blocked (it touches B, or a c
 STUCK_EXPECTED = 0.03  # [m] ... when the handle commanded at least this much gripper motion toward the goal
 BACK_OFF_DISTANCE = 0.06  # [m] a blocked operator backs the gripper off this far (up and toward itself)
 BIAS_LEARNING = 0.5  # [-] after a blocked approach the depth misjudgement shrinks by this factor
+FOLLOW_SHARE = 0.5  # [-] the gripper "does not follow" when it moved less than this share of the commanded motion
+#                     along the commanded direction over STUCK_TIME (with at least STUCK_EXPECTED commanded)
+MAX_RAISES = 2  # the pre-grasp point is raised by BACK_OFF_DISTANCE after each blocked approach, at most this often
 DOWN = np.array([0.0, 0.0, -1.0])  # the gripper's approach axis z_G, pointing down (world)
 
 
@@ -68,13 +72,13 @@ _MOVEMENTS = (Phase.APPROACH, Phase.BACK_OFF, Phase.DESCEND, Phase.LIFT)  # phas
 
 
 def desired_rotation(R_world_gripper: np.ndarray, R_world_cube: np.ndarray,
-                     approach_axis: np.ndarray | None = None) -> np.ndarray:
+                     approach_axis: np.ndarray | None = None, reference_x: np.ndarray | None = None) -> np.ndarray:
     """Grasp orientation that needs the least yaw: the gripper's z axis on ``approach_axis`` (unit,
     world; default DOWN) and its x axis (finger opening) on the cube face normal, projected
-    across the approach axis, nearest to the current x axis."""
+    across the approach axis, nearest to ``reference_x`` (world; default the current x axis)."""
     z = DOWN if approach_axis is None else approach_axis
     zx, zy, zz = z.tolist()  # plain floats: this runs at every decision
-    g0, g1, g2 = R_world_gripper[:, 0].tolist()
+    g0, g1, g2 = (R_world_gripper[:, 0] if reference_x is None else reference_x).tolist()
     cube = R_world_cube.tolist()
     best, best_dot = None, -math.inf
     for k in range(3):
@@ -156,6 +160,13 @@ class GraspTask:
         self._bias_scale = 1.0  # share of depth_bias left (BIAS_LEARNING after each blocked approach)
         # progress window: (start [s], distance to goal [m], phase, commanded motion toward it [m])
         self._progress: tuple[float, float, Phase, float] | None = None
+        # following window: (start [s], seen TCP there (3,) [m], commanded gripper displacement since (3,) [m])
+        self._following: tuple[float, np.ndarray, np.ndarray] | None = None
+        # a changed approach after each block (docs/human-model.md, "A stall the participant sees"): the
+        # pre-grasp point raised this many times, and the finger axis to grasp by (None: nearest to the current)
+        self.raises = 0
+        self._face_axis: np.ndarray | None = None
+        self.not_following_count = 0  # blocks seen as "the gripper does not follow the command"
         self._back_off_goal = np.zeros(3)
         self._residual_for: Percept | None = None  # the percept _residual belongs to
         self._residual = np.zeros(3)
@@ -190,7 +201,7 @@ class GraspTask:
             else:
                 return self._back_off_goal.copy(), False
         if self.phase is Phase.APPROACH:
-            goal = p_c + np.array([0.0, 0.0, prof.approach_height])
+            goal = p_c + np.array([0.0, 0.0, prof.approach_height + self.raises * BACK_OFF_DISTANCE])
             # in shared control the descent runs along the bearing the autonomy points (eq 11): the
             # pre-grasp point only needs to be reached roughly (twice the tolerance)
             reach = prof.position_tolerance * (2.0 if self.condition.shared_control else 1.0)
@@ -270,8 +281,11 @@ class GraspTask:
         again, judging depth better (BIAS_LEARNING). A blocked back-off ends it (approach again from
         there)."""
         if goal is None or self.phase not in (Phase.APPROACH, Phase.DESCEND, Phase.BACK_OFF):
-            self._progress = None
+            self._progress = self._following = None
             return False
+        if self._not_following(seen, u_expected, clutched):
+            self.not_following_count += 1
+            return self._block(seen)
         offset = goal - seen.T_world_gripper[:3, 3]
         distance = _norm(offset)
         ref = self._progress
@@ -286,10 +300,43 @@ class GraspTask:
         if (seen.t - ref[0] < STUCK_TIME or commanded < STUCK_EXPECTED
                 or distance < 2.0 * self.profile.position_tolerance):
             return False
-        self._progress = None
+        return self._block(seen)
+
+    def _not_following(self, seen: Percept, u_expected: np.ndarray, clutched: bool) -> bool:
+        """Whether the seen gripper has not followed the handle: over STUCK_TIME the handle commanded at
+        least STUCK_EXPECTED of gripper motion (``u_expected`` (6,) through the interface, any direction; none
+        while clutched) and the gripper moved less than FOLLOW_SHARE of it along the commanded direction."""
+        p = seen.T_world_gripper[:3, 3]
+        ref = self._following
+        if ref is None:
+            self._following = (seen.t, p.copy(), np.zeros(3))
+            return False
+        start, p0, commanded = ref
+        if not clutched:
+            commanded = commanded + u_expected[:3] * self.decision_period
+            self._following = (start, p0, commanded)
+        if seen.t - start < STUCK_TIME:
+            return False
+        self._following = (seen.t, p.copy(), np.zeros(3))  # the next window
+        length = _norm(commanded)
+        if length < STUCK_EXPECTED:
+            return False
+        return float((p - p0).dot(commanded)) / length < FOLLOW_SHARE * length
+
+    def _block(self, seen: Percept) -> bool:
+        """The participant gives up this approach and changes it (docs/human-model.md, "A stall the
+        participant sees"): back off, judge depth better, and come again another way: from a pre-grasp
+        point BACK_OFF_DISTANCE higher after a block on the way there (at most MAX_RAISES times), with
+        the fingers on the other pair of faces after a block in the descent."""
+        self._progress = self._following = None
         if self.phase is Phase.BACK_OFF:  # cannot back off further: approach again from here
             self._enter(Phase.APPROACH)
             return True
+        if self.phase is Phase.APPROACH and self.raises < MAX_RAISES:
+            self.raises += 1
+        elif self.phase is Phase.DESCEND or self.raises >= MAX_RAISES:
+            x_axis = seen.T_world_gripper[:3, 0]  # the other pair of faces: the finger axis turned a quarter
+            self._face_axis = np.cross(DOWN, x_axis) if self._face_axis is None else np.cross(DOWN, self._face_axis)
         self.blocked_count += 1
         self._bias_scale *= BIAS_LEARNING
         back = -BACK_OFF_DISTANCE * (self.line_of_sight if self.line_of_sight is not None else np.zeros(3))
@@ -317,7 +364,7 @@ class GraspTask:
         """The orientation the operator wants: pointing down, fingers on two cube faces. In shared
         control the two pointing DoF belong to the autonomy (eqs 11-14), so the operator keeps the
         gripper's current approach axis and only judges the yaw about it."""
-        return desired_rotation(R_g, R_c, R_g[:, 2] if self.condition.shared_control else None)
+        return desired_rotation(R_g, R_c, R_g[:, 2] if self.condition.shared_control else None, self._face_axis)
 
     def orientation_residual(self, seen: Percept) -> np.ndarray:
         """Rotation vector (3,) [rad, world] from the seen gripper to :meth:`grasp_rotation` (kept

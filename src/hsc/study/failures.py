@@ -18,9 +18,9 @@ limit over ``HOLD_CAUSE`` s ("joint limit"); what stopped the first blocked appr
 BACK_OFF), when the participant then backed off at least ``LOOP_CAUSE`` times: an A-B collision
 before it ("collision, then a loop of back-offs") or the joints at a limit at that moment ("joint 5
 upper limit, then a loop of back-offs"), else "loop of back-offs"; any collision ("collision"); a
-singular share over 20 % ("singularity"); else "slow" (the participant was still making progress). The thresholds are the issue's (5 s) or
-round numbers fixed before the classification was run; docs/control.md, "Every failed trial",
-gives the table.
+singular share over 20 % ("singularity"); else "slow" (the participant was still making progress).
+The thresholds are the issue's (5 s) or round numbers; docs/control.md, "Every failed trial", gives
+the table.
 """
 
 from __future__ import annotations
