@@ -324,3 +324,14 @@ def test_completion_time_and_path_are_reported_both_ways(tmp_path) -> None:
            "duration | linear motion [m], exclude |" in headline
     assert "## Three-way repeated-measures ANOVA (secondary: the paper's analysis, for comparison)" in report
     assert "## Beyond the paper's ANOVA (exploratory)" in report
+
+
+def test_fig5_marks_the_planned_tests_by_their_holm_p() -> None:
+    from hsc.study.figures import _significance
+
+    anova = {"completion_time": {"effects": [{"label": "haptics", "p": 0.001, "significant": True}]}}
+    planned = {"primary": {"metrics": {"completion_time": {"tests": [
+        {"label": "control", "p": 0.0004, "p_holm": 0.0028, "significant": True},
+        {"label": "arm B", "p": 0.02, "p_holm": 0.12, "significant": False}]}}}}
+    assert _significance({"anova": anova, "planned": planned}, "completion_time") == "control **"
+    assert _significance({"anova": anova}, "completion_time") == "haptics **"  # no plan: the ANOVA's, as before

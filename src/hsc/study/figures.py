@@ -1,6 +1,7 @@
 """Figures like the paper's Fig. 5: per condition, the mean with its 95 % confidence interval and
 every subject's value, of (a) collisions, (b) completion time, (c) linear motion and (d)
-perceived effectiveness (when ratings exist), with the ANOVA's significant effects marked.
+perceived effectiveness (when ratings exist), with the significant effects of the analysis plan's
+primary tests (Holm) marked.
 
 Written as vector PDF and SVG with real text (fonts embedded as TrueType, text kept as text) and
 a 300 dpi PNG, through matplotlib's Agg backend (hsc.plot_style). Intervals: with the subjects'
@@ -46,10 +47,14 @@ MARKS_PER_LINE = 38  # [characters] longer lists of marks go one effect per line
 
 
 def _significance(stats: dict[str, Any], metric: str) -> str:
-    """The effects with p < alpha, e.g. "control ***, arm B *", or "" (none or no ANOVA); one effect
-    per line when they do not fit over a panel."""
+    """The significant effects, e.g. "control ***, arm B *", or "" (none or no test): those of the
+    analysis plan's primary test of ``metric`` by their Holm p (hsc.study.planned), or without a
+    planned analysis of it the ANOVA's; one effect per line when they do not fit over a panel."""
+    planned = (stats.get("planned") or {}).get("primary", {}).get("metrics", {}).get(metric)
+    rows = [{**r, "p": r.get("p_holm")} for r in planned["tests"]] if planned and planned.get("tests") else \
+        stats.get("anova", {}).get(metric, {}).get("effects", [])
     marks = []
-    for row in stats.get("anova", {}).get(metric, {}).get("effects", []):
+    for row in rows:
         p = row.get("p")
         if p is None or not row.get("significant"):
             continue
