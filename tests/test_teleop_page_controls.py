@@ -21,6 +21,7 @@ import pytest
 pytest.importorskip("viser", reason="the viser package is not installed")
 
 from hsc.conditions import Condition  # noqa: E402
+from hsc.control.joint_limit_yield import JointBlock  # noqa: E402
 from hsc.params import SystemParams  # noqa: E402
 from hsc.teleop.gui_values import GuiValues  # noqa: E402
 from hsc.teleop.mapping import HandlePose  # noqa: E402
@@ -126,9 +127,10 @@ def page(tmp_path: Path) -> SimpleNamespace:
                          params_folder=ParamFolder(tmp_path / "params"), params_file="tuned.toml",
                          spacemouse=NoSpaceMouse(),  # type: ignore[arg-type]
                          hide_spheres=lambda: hidden.append(True), handle_changed=lambda: changed.append(True))
-    status, message, tuning_status = gui.markdowns
+    status, message, blocks, tuning_status = gui.markdowns
     return SimpleNamespace(session=session, gui=gui, panel=panel, controls=gui.by_label, status=status,
-                           message=message, tuning_status=tuning_status, hidden=hidden, changed=changed)
+                           message=message, blocks=blocks, tuning_status=tuning_status, hidden=hidden,
+                           changed=changed)
 
 
 def _runs_of(control: Control, values: GuiValues) -> list[bool]:
@@ -270,3 +272,15 @@ def test_show_follows_the_session_without_running_the_handlers(page: SimpleNames
     assert " (ghost phase reach)" in page.status.content
     page.panel.say("display error: boom")
     assert page.message.content == "display error: boom"
+
+
+def test_the_joints_at_a_limit_are_one_line_each_and_the_line_clears(page: SimpleNamespace) -> None:
+    assert page.blocks.content == "arm A: no joint at a limit"  # from the start
+    blocks = (JointBlock(4, "joint5", "upper", ("v_z", "w_y"), False), JointBlock(1, "joint2", "lower", (), True))
+    page.panel.show(_snapshot(blocks=blocks), background=lambda: None, overruns=0, heartbeat_rtt=math.nan,
+                    heartbeat_error=None, loop_error=None)
+    assert page.blocks.content.split("\n\n") == [
+        "**arm A joint 5 (joint5) at its upper limit blocks the commanded v_z, w_y**",
+        "arm A joint 2 (joint2) at its lower limit: the autonomy yields so the commanded motion goes on"]
+    page.panel.show_blocks(_snapshot())  # the display thread's fast path: the block ended
+    assert page.blocks.content == "arm A: no joint at a limit"

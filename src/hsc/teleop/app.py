@@ -5,7 +5,8 @@ controls all tabs share (:mod:`~hsc.teleop.page_controls`), each tab's handle
 (:mod:`~hsc.teleop.page_tabs`), and the access checks in front of the server
 (:mod:`~hsc.teleop.access`). This module wires them, serves the page, and runs the heartbeat of
 the tab that holds the handle and a display thread that pushes the latest snapshot to all tabs
-at ``push_hz`` (30 Hz by default; plots, status and the camera picture at ``slow_hz``). The
+at ``push_hz`` (30 Hz by default, with the line and the colours of arm A's joints at a limit;
+plots, status and the camera picture at ``slow_hz``). The
 control loop runs in its own thread (:class:`hsc.teleop.loop.ControlLoop`) and never waits for a
 browser.
 
@@ -191,6 +192,7 @@ class TeleopApp:
                 if snap.tick != last_tick:
                     last_tick = snap.tick
                     scene.push(snap)
+                    controls.show_blocks(snap)  # the text beside the links coloured by push
                 now = time.monotonic()
                 if now - last_slow >= self.slow_period:
                     last_slow = now

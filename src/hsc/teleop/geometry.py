@@ -1,17 +1,27 @@
 """What the page draws, computed without the browser: scene primitives of the MuJoCo model, their
-poses, and the colours of the sphere models by proximity (A-B clearance of each sphere).
+poses, the colours of the sphere models by proximity (A-B clearance of each sphere), and the
+colours and text of arm A's joints at a limit (``Command.blocks``).
 
 Poses are world poses (z up, metres); quaternions are ``(w, x, y, z)``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
-__all__ = ["GeomSpec", "geom_poses", "proximity_colours", "scene_geoms", "sphere_clearances"]
+from hsc.control.joint_limit_yield import JointBlock
+
+__all__ = ["BLOCKED_RGB", "NO_BLOCKS", "YIELDED_RGB", "GeomSpec", "block_colours", "block_text", "geom_poses",
+           "joint_link_geoms", "proximity_colours", "scene_geoms", "sphere_clearances"]
+
+# arm A's links are orange (237, 140, 41): both colours stand apart from it (and from B's blue)
+BLOCKED_RGB = (215, 0, 0)  # red: a joint at its limit blocks a commanded direction
+YIELDED_RGB = (255, 230, 0)  # yellow: a joint at its limit, the autonomy yields and the command goes on
+NO_BLOCKS = "arm A: no joint at a limit"
 
 
 class GeomSpec(NamedTuple):
@@ -71,3 +81,37 @@ def proximity_colours(clearance: np.ndarray, near: float = 0.02, far: float = 0.
     red = np.where(u < 0.5, 1.0, 2.0 * (1.0 - u))
     green = np.where(u < 0.5, 2.0 * u, 1.0)
     return (np.stack([red, green, np.full_like(u, 0.15)], axis=1) * 255).astype(np.uint8)
+
+
+def joint_link_geoms(model: mujoco.MjModel, qpos_addresses: Sequence[int] | np.ndarray) -> tuple[np.ndarray, ...]:
+    """Per joint of an arm (its chain order, given by the joints' qpos addresses), the ids of the
+    geoms of the link that joint moves (the MuJoCo body the joint belongs to)."""
+    out = []
+    for address in qpos_addresses:
+        joints = np.flatnonzero(model.jnt_qposadr == int(address))
+        if joints.size == 0:
+            out.append(np.zeros(0, dtype=np.intp))
+            continue
+        body = int(model.jnt_bodyid[int(joints[0])])
+        out.append(np.flatnonzero(model.geom_bodyid == body).astype(np.intp))
+    return tuple(out)
+
+
+def block_colours(blocks: Sequence[JointBlock]) -> dict[int, tuple[int, int, int]]:
+    """Joint index -> the colour of its link: :data:`BLOCKED_RGB` when the joint blocks a commanded
+    direction, :data:`YIELDED_RGB` when the autonomy yields to it; joints not at a limit are absent."""
+    out: dict[int, tuple[int, int, int]] = {}
+    for block in blocks:
+        if block.directions:
+            out[block.joint] = BLOCKED_RGB
+        else:
+            out.setdefault(block.joint, YIELDED_RGB)
+    return out
+
+
+def block_text(blocks: Sequence[JointBlock]) -> str:
+    """The page's line about the joints at a limit (markdown): one ``JointBlock.describe()`` per
+    joint, bold when it blocks a commanded direction; :data:`NO_BLOCKS` when there is none."""
+    if not blocks:
+        return NO_BLOCKS
+    return "\n\n".join(f"**{b.describe()}**" if b.directions else b.describe() for b in blocks)

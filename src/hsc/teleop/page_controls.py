@@ -1,5 +1,6 @@
-"""The controls all tabs share on ``hsc teleop``'s page: status, session buttons and switches,
-the plots and B's image plane, the tuning sliders and the parameter files.
+"""The controls all tabs share on ``hsc teleop``'s page: status, the line about arm A's joints at
+a limit, session buttons and switches, the plots and B's image plane, the tuning sliders and the
+parameter files.
 
 GUI callbacks run on viser's worker pool and only go through the session's input methods
 (:mod:`hsc.teleop.session_input`); a refused change is put back in the page and the reason shown.
@@ -20,6 +21,7 @@ from hsc.conditions import ALL_CONDITIONS
 from hsc.errors import HscError
 from hsc.params import AUTONOMY_LEVEL_NAMES
 from hsc.teleop.feature_view import feature_image
+from hsc.teleop.geometry import NO_BLOCKS, block_text
 from hsc.teleop.gui_values import GuiValues
 from hsc.teleop.page_tabs import client_holder
 from hsc.teleop.param_files import ParamFolder
@@ -63,6 +65,7 @@ class ControlPanel:
         gui = server.gui
         self._status = gui.add_markdown("starting ...", order=0)
         self._message = gui.add_markdown("", order=1)
+        self._blocks = gui.add_markdown(NO_BLOCKS, order=2)  # Snapshot.blocks (hsc.teleop.geometry.block_text)
         with gui.add_folder("Session", order=10):
             self._condition = gui.add_dropdown("condition", tuple(c.name for c in ALL_CONDITIONS),
                                                initial_value=session.condition.name,
@@ -123,10 +126,19 @@ class ControlPanel:
         """Show ``text`` in the message line of all tabs."""
         self._message.content = text
 
+    def show_blocks(self, snap: Snapshot) -> None:
+        """The line about arm A's joints at a limit (``Snapshot.blocks``), sent only when it changes:
+        the display thread calls it with each scene update, so the text and the links' colours
+        (:class:`~hsc.teleop.page_scene.SceneView`) come from the same snapshot."""
+        text = block_text(snap.blocks)
+        if self._blocks.content != text:
+            self._blocks.content = text
+
     def show(self, snap: Snapshot, *, background: Callable[[], np.ndarray | None], overruns: int,
              heartbeat_rtt: float, heartbeat_error: str | None, loop_error: str | None) -> None:
         """The slow part of the display: plots, B's image plane (over ``background()``, B's camera
-        picture if any), the status line, and the controls the session changed by itself."""
+        picture if any), the status line, the line about arm A's joints at a limit, and the
+        controls the session changed by itself."""
         t, H, d = self.session.history()
         if t.size >= 2:
             step = max(1, t.size // 400)
@@ -149,6 +161,7 @@ class ControlPanel:
             f"{'closed' if snap.gripper_closed else 'open'} | watchdog trips {snap.watchdog_trips}, "
             f"overruns {overruns}{rtt}")
         self._message.content = snap.message
+        self.show_blocks(snap)
         for handle, value in ((self._ghost, snap.ghost), (self._spring, snap.spring),
                               (self._condition, snap.condition), (self._use_spacemouse, self.spacemouse.active),
                               (self._autonomy, self.session.autonomy)):

@@ -4,6 +4,11 @@ and the sphere models, built once and moved to each snapshot.
 Frames: the scene is the world frame (z up, metres); the master station (the gizmo, the device
 workspace sphere, the device handle and the cue arrow) is drawn at :data:`STATION_POSITION`, the
 device workspace enlarged ``mapping.station_scale`` times.
+
+Arm A's joints at a limit (``Snapshot.blocks``) are shown on the arm: the link a joint moves is
+drawn red (:data:`~hsc.teleop.geometry.BLOCKED_RGB`) while the joint blocks a commanded direction,
+yellow (:data:`~hsc.teleop.geometry.YIELDED_RGB`) while the autonomy yields to it, and in its
+model colour again once the joint leaves the limit.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ import numpy as np
 import viser
 
 from hsc.geometry import so3_exp
-from hsc.teleop.geometry import geom_poses, proximity_colours, scene_geoms
+from hsc.teleop.geometry import block_colours, geom_poses, joint_link_geoms, proximity_colours, scene_geoms
 from hsc.teleop.mapping import matrix_to_quaternion
 from hsc.teleop.session import TeleopSession
 from hsc.teleop.snapshot import Snapshot
@@ -57,6 +62,11 @@ class SceneView:
             else:
                 h = scene.add_icosphere(name, radius=float(spec.size[0]), color=spec.rgb, position=p, wxyz=q)
             self._geom_handles.append(h)
+        # arm A's joints: the handles (indices into _geom_handles) of the link each joint moves
+        position_of = {int(g): i for i, g in enumerate(self._geom_ids)}
+        self._joint_links = tuple(tuple(position_of[int(g)] for g in geoms if int(g) in position_of)
+                                  for geoms in joint_link_geoms(model, session.plant.scene.arm_a.qpos))
+        self._colours: list[tuple[int, int, int]] = [spec.rgb for spec in self._geoms]  # as last sent
         self._tcp = scene.add_frame("/tcp", axes_length=0.08, axes_radius=0.004)
         # master station
         profile = session.profile
@@ -100,6 +110,24 @@ class SceneView:
             self._cue.points = points.astype(np.float32)
             if snap.spheres_a is not None:
                 self._show_spheres(snap)
+            self._colour_blocks(snap)
+
+    def link_colours(self, joint: int) -> list[tuple[int, int, int]]:
+        """The colours of the scene handles of arm A's link moved by ``joint`` (0-based), as the
+        handles hold them (what the tabs are sent)."""
+        colours = [self._geom_handles[i].color for i in self._joint_links[joint]]
+        return [(int(c[0]), int(c[1]), int(c[2])) for c in colours]
+
+    def _colour_blocks(self, snap: Snapshot) -> None:
+        """Colour the links of the joints at a limit, and put back the model colour of the others
+        (a colour is sent only when it changes)."""
+        wanted = block_colours(snap.blocks)
+        for joint, links in enumerate(self._joint_links):
+            for i in links:
+                rgb = wanted.get(joint, self._geoms[i].rgb)
+                if self._colours[i] != rgb:
+                    self._geom_handles[i].color = rgb
+                    self._colours[i] = rgb
 
     def hide_spheres(self) -> None:
         for handle in self._sphere_handles.values():

@@ -234,7 +234,7 @@ class TeleopSession(SessionInput):
             holder=holder, live=live, watchdog_trips=trips, condition=self._condition.name,
             gripper_closed=bool(gripper), spring=spring, ghost=ghost,
             ghost_phase=self.operator.phase.value if (ghost and self.operator is not None) else None,
-            message=message, spheres_a=spheres_a, spheres_b=spheres_b)
+            message=message, spheres_a=spheres_a, spheres_b=spheres_b, blocks=tuple(command.blocks))
         self._snapshot = snap
         return snap
 

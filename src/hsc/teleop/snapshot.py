@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hsc.control.joint_limit_yield import JointBlock
 from hsc.teleop.mapping import HandlePose
 
 __all__ = ["Snapshot"]
@@ -17,7 +18,9 @@ class Snapshot:
 
     ``u_m`` is the twist given to the controller, ``f_m`` the saturated cue it returned,
     ``f_applied`` the mean wrench actually rendered on the device over the period (zero without
-    "spring"). ``device`` is the handle's pose in W, ``setpoint`` the hand's.
+    "spring"). ``device`` is the handle's pose in W, ``setpoint`` the hand's. ``blocks`` are the
+    controller's ``Command.blocks``: arm A's joints at a limit this tick and the commanded master
+    axes each blocks (empty when the autonomy yields and the command goes on).
     """
 
     tick: int
@@ -55,4 +58,5 @@ class Snapshot:
     message: str
     spheres_a: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # centres, radii, clearance
     spheres_b: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    blocks: tuple[JointBlock, ...] = ()
 
