@@ -437,6 +437,7 @@ def test_status_json_is_valid(domain, peer, system):
     from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
+    from test_ros2_status import WRIST_AT_LIMIT, limit_record
 
     from hsc.control.controller import Observation, SharedController
     from hsc.devices.base import DeviceSample, JointSample, ObjectSample
@@ -462,17 +463,25 @@ def test_status_json_is_valid(domain, peer, system):
             "/hsc/cue") >= 1 and node.count_subscribers("/hsc/commands") >= 1, 5.0)
         publisher.publish(record)
         assert wait_until(lambda: status and commands and cue, 5.0)
-    data = json.loads(status[-1].data)
+        # a tick with the wrist at its upper limit: the status names it and what it blocks
+        at_limit = limit_record(system, "T", *WRIST_AT_LIMIT)
+        publisher.publish(at_limit)
+        assert wait_until(lambda: len(status) >= 2, 5.0)
+    assert json.loads(status[-1].data)["blocks"] == [
+        {"joint": 4, "name": "joint5", "limit": "upper", "directions": ["v_z"], "autonomy_yielded": False,
+         "text": "arm A joint 5 (joint5) at its upper limit blocks the commanded v_z"}]
+    data = json.loads(status[0].data)
+    assert data["blocks"] == []  # no joint at a limit at home
     assert data["tick"] == 7 and data["mode"] == command.mode.value
     assert data["H"] == pytest.approx(command.cost.value)
     assert data["d_min"] == pytest.approx(command.cost.margins["collision_ab"])
     assert data["status"] == int(command.status)
     np.testing.assert_allclose(data["qdot_a"], command.qdot_a, atol=1e-6)
-    js = commands[-1]
+    js = commands[0]  # of the first record
     assert js.name[0] == "arm_a/joint1" and js.name[6] == "arm_b/joint1"
     np.testing.assert_allclose(js.velocity, np.concatenate([command.qdot_a, command.qdot_b]))
     assert js.header.stamp.sec == 100 and js.header.stamp.nanosec == 250_000_000
-    assert cue[-1].header.frame_id == "master"
+    assert cue[0].header.frame_id == "master"
 
 
 def _hsc(*args: str, timeout: float = 120.0, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:

@@ -141,8 +141,11 @@ def test_shr_trial_through_ros2_then_robot_lost(graph):
     last_tick = monitor.hsc_status[-1]["t"]
     assert last_tick <= killed + ROBOT_TIMEOUT + 0.1, f"hsc run commanded {last_tick - killed:.3f} s after the kill"
     _check_commands(monitor)
-    assert monitor.hsc_status and {"mode", "H", "d_min", "status", "flags", "qdot_a", "wrench"} <= set(
+    assert monitor.hsc_status and {"mode", "H", "d_min", "status", "flags", "qdot_a", "wrench", "blocks"} <= set(
         monitor.hsc_status[-1])
+    # every tick says which joints of arm A were at a limit (most: none), each with all its fields
+    entries = [b for s in list(monitor.hsc_status) for b in s["blocks"]]
+    assert all(set(b) == {"joint", "name", "limit", "directions", "autonomy_yielded", "text"} for b in entries)
 
 
 def test_device_lost_stops_arm_a_then_ctrl_c_stops_both(graph):

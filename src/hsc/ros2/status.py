@@ -5,7 +5,12 @@
   ``status`` (the ``hsc.ControlStatus`` bits as an int) and ``flags`` (their names),
   ``device_lost``, ``clutch``, ``gripper``, ``u_m`` (twist given to the controller, master frame
   [m/s, rad/s]), ``wrench`` (cue sent, master frame [N, N m]), ``qdot_a``/``qdot_b`` (sent
-  [rad/s]), ``compute_time`` [s].
+  [rad/s]), ``compute_time`` [s], and ``blocks``: arm A's joints at a position limit this tick
+  (``Command.blocks``, hsc.control.joint_limit_yield), one object per joint with ``joint``
+  (0-based index into q_a), ``name``, ``limit`` ("upper" or "lower"), ``directions`` (the master
+  axes among "v_x" ... "w_z" whose commanded motion the joint blocks; empty when the autonomy
+  yields and the command goes on), ``autonomy_yielded`` and ``text`` (one line saying it); an empty
+  list when no joint is at a limit.
 - ``/hsc/commands`` (``sensor_msgs/JointState``): the commanded joint velocities of both arms in
   ``velocity`` [rad/s] and the measured positions they were computed from in ``position`` [rad];
   names ``<arm>/<joint>``. The header stamp is that of arm A's joint-state message the tick used
@@ -21,10 +26,11 @@ from typing import Any
 
 import numpy as np
 
+from hsc.control.joint_limit_yield import JointBlock
 from hsc.control.status import ControlStatus
 from hsc.ros2.node import RosNode, qos_command
 
-__all__ = ["StatusPublisher"]
+__all__ = ["StatusPublisher", "block_entries", "status_data"]
 
 _FLAGS = [f for f in ControlStatus if f]
 
@@ -57,21 +63,8 @@ class StatusPublisher:
 
     def publish(self, record: Any) -> None:
         String, JointState, WrenchStamped = self._types
-        command = record.command
-        cost = command.cost
-        status = int(command.status)
-        data = {
-            "t": round(float(record.t), 6), "tick": int(record.tick), "mode": command.mode.value,
-            "H": None if cost is None else _finite_or_none(cost.value),
-            "d_min": None if cost is None else _finite_or_none(cost.margins.get("collision_ab", math.nan)),
-            "status": status, "flags": [f.name for f in _FLAGS if status & f.value],
-            "device_lost": bool(record.device_lost), "clutch": bool(record.device.clutch),
-            "gripper": bool(record.device.gripper), "u_m": _round(record.u_m), "wrench": _round(record.wrench),
-            "qdot_a": _round(record.qdot_a), "qdot_b": _round(record.qdot_b),
-            "compute_time": round(float(record.compute_time), 6),
-        }
         msg = String()
-        msg.data = json.dumps(data)
+        msg.data = json.dumps(status_data(record))
         self._status.publish(msg)
 
         js = JointState()
@@ -88,6 +81,31 @@ class StatusPublisher:
         w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z = (float(v) for v in record.wrench)
         self._cue.publish(cue)
         self.published += 1
+
+
+def status_data(record: Any) -> dict[str, Any]:
+    """The JSON object ``/hsc/status`` carries for the :class:`hsc.loop.TickRecord` ``record``
+    (module docstring; JSON-able: numbers, strings, booleans, lists, None)."""
+    command = record.command
+    cost = command.cost
+    status = int(command.status)
+    return {
+        "t": round(float(record.t), 6), "tick": int(record.tick), "mode": command.mode.value,
+        "H": None if cost is None else _finite_or_none(cost.value),
+        "d_min": None if cost is None else _finite_or_none(cost.margins.get("collision_ab", math.nan)),
+        "status": status, "flags": [f.name for f in _FLAGS if status & f.value],
+        "device_lost": bool(record.device_lost), "clutch": bool(record.device.clutch),
+        "gripper": bool(record.device.gripper), "u_m": _round(record.u_m), "wrench": _round(record.wrench),
+        "qdot_a": _round(record.qdot_a), "qdot_b": _round(record.qdot_b),
+        "compute_time": round(float(record.compute_time), 6),
+        "blocks": block_entries(command.blocks),
+    }
+
+
+def block_entries(blocks: tuple[JointBlock, ...]) -> list[dict[str, Any]]:
+    """``/hsc/status``'s ``blocks``: one object per joint of arm A at a limit (module docstring)."""
+    return [{"joint": int(b.joint), "name": str(b.name), "limit": str(b.limit), "directions": list(b.directions),
+             "autonomy_yielded": bool(b.autonomy_yielded), "text": b.describe()} for b in blocks]
 
 
 def _finite_or_none(value: float) -> float | None:
