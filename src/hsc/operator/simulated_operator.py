@@ -276,7 +276,11 @@ class SimulatedOperator:
             self.hand.command(np.zeros(6))
             return
         G, u_handle = self._aim(command, seen, goal, orient)
-        if task.blocked(seen, goal, G.dot(u_handle), clutch.engaged):  # now backing off: aim at the new goal
+        # the progress check counts the motion the operator wants; the visual comparison the motion its hand
+        # produced (the handle's measured twist through the map applied, the stiffness bound's S included):
+        # what it did against what it sees
+        produced = device.twist if command.channel_scaling is None else command.channel_scaling.dot(device.twist)
+        if task.blocked(seen, goal, G.dot(u_handle), clutch.engaged, G.dot(produced)):  # now backing off
             goal, orient = task.goal_and_orientation(seen)
             G, u_handle = self._aim(command, seen, goal, orient)
         noise = self._noise if self._noise_scale is None else self._noise * self._noise_scale

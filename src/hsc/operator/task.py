@@ -272,7 +272,8 @@ class GraspTask:
             axis = np.array([offset[0] / horizontal, offset[1] / horizontal, 0.0])
         return p_cube + (bias * min(1.0, distance / DEPTH_BIAS_RANGE)) * axis
 
-    def blocked(self, seen: Percept, goal: np.ndarray | None, u_expected: np.ndarray, clutched: bool) -> bool:
+    def blocked(self, seen: Percept, goal: np.ndarray | None, u_expected: np.ndarray, clutched: bool,
+                u_produced: np.ndarray | None = None) -> bool:
         """Whether the operator gives up the current approach: approaching or descending, the handle
         has commanded STUCK_EXPECTED of gripper motion toward the goal (``u_expected`` (6,): the
         gripper twist the interface should give; none counted while ``clutched``) over at least
@@ -283,7 +284,7 @@ class GraspTask:
         if goal is None or self.phase not in (Phase.APPROACH, Phase.DESCEND, Phase.BACK_OFF):
             self._progress = self._following = None
             return False
-        if self._not_following(seen, u_expected, clutched):
+        if self._not_following(seen, u_expected if u_produced is None else u_produced, clutched):
             self.not_following_count += 1
             return self._block(seen)
         offset = goal - seen.T_world_gripper[:3, 3]
@@ -302,10 +303,11 @@ class GraspTask:
             return False
         return self._block(seen)
 
-    def _not_following(self, seen: Percept, u_expected: np.ndarray, clutched: bool) -> bool:
+    def _not_following(self, seen: Percept, u_command: np.ndarray, clutched: bool) -> bool:
         """Whether the seen gripper has not followed the handle: over STUCK_TIME the handle commanded at
-        least STUCK_EXPECTED of gripper motion (``u_expected`` (6,) through the interface, any direction; none
-        while clutched) and the gripper moved less than FOLLOW_SHARE of it along the commanded direction."""
+        least STUCK_EXPECTED of gripper motion (``u_command`` (6,): the gripper twist the handle's own motion
+        gives through the interface, any direction; none while clutched) and the gripper moved less than
+        FOLLOW_SHARE of it along the commanded direction."""
         p = seen.T_world_gripper[:3, 3]
         ref = self._following
         if ref is None:
@@ -313,7 +315,7 @@ class GraspTask:
             return False
         start, p0, commanded = ref
         if not clutched:
-            commanded = commanded + u_expected[:3] * self.decision_period
+            commanded = commanded + u_command[:3] * self.decision_period
             self._following = (start, p0, commanded)
         if seen.t - start < STUCK_TIME:
             return False
