@@ -218,6 +218,7 @@ def test_teleoperation_is_not_changed_but_the_block_is_named(system) -> None:
     np.testing.assert_array_equal(command.qdot_a_law, paper.qdot_a_law)
     block = command.blocks[0]
     assert block.joint == WRIST and block.limit == "upper" and not block.autonomy_yielded
+    assert ControlStatus.A_COMMAND_BLOCKED in command.status
     assert block.directions == (hsc.control.joint_limit_yield.MASTER_AXES[axis],)
     assert "blocks the commanded" in block.describe()
 

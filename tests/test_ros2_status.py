@@ -52,7 +52,7 @@ def test_a_joint_the_autonomy_yields_to_is_in_the_status(system) -> None:
     entry = data["blocks"][0]
     assert {k: entry[k] for k in ("joint", "name", "limit", "autonomy_yielded")} == {
         "joint": 2, "name": "joint3", "limit": "upper", "autonomy_yielded": True}
-    assert entry["directions"] == [] and entry["text"].endswith("the autonomy yields so the commanded motion goes on")
+    assert entry["directions"] == [] and entry["text"].endswith("the autonomous part of the law yields to it")
     assert "A_AUTONOMY_YIELDED" in data["flags"]
 
 
@@ -73,6 +73,5 @@ def test_block_entries_keep_every_direction_in_order() -> None:
         {"joint": 0, "name": "waist", "limit": "lower", "directions": ["v_x", "w_z"], "autonomy_yielded": True,
          "text": "arm A joint 1 (waist) at its lower limit blocks the commanded v_x, w_z"},
         {"joint": 5, "name": "wrist_rotate", "limit": "upper", "directions": [], "autonomy_yielded": True,
-         "text": ("arm A joint 6 (wrist_rotate) at its upper limit: the autonomy yields so the commanded "
-                  "motion goes on")}]
+         "text": "arm A joint 6 (wrist_rotate) at its upper limit: the autonomous part of the law yields to it"}]
     assert block_entries(()) == []

@@ -52,7 +52,7 @@ def test_block_text_and_colours() -> None:
     assert block_text(()) == NO_BLOCKS
     assert block_text((blocking, yielding)) == (
         "**arm A joint 5 (joint5) at its upper limit blocks the commanded v_z**\n\n"
-        "arm A joint 3 (joint3) at its upper limit: the autonomy yields so the commanded motion goes on")
+        "arm A joint 3 (joint3) at its upper limit: the autonomous part of the law yields to it")
     assert block_colours((blocking, yielding)) == {4: BLOCKED_RGB, 2: YIELDED_RGB}
     assert block_colours(()) == {}
     # a joint named twice (should it be) is red as soon as one of its entries blocks a direction
@@ -177,7 +177,7 @@ def test_a_joint_the_autonomy_yields_to_is_shown_in_yellow(
     assert yielded and yielded[0].joint == 2
     _display(page, snap)
     assert yielded[0].describe() in panel._blocks.content
-    assert "the autonomy yields so the commanded motion goes on" in panel._blocks.content
+    assert "the autonomous part of the law yields to it" in panel._blocks.content
     expected = block_colours(snap.blocks)
     for j in range(6):
         assert scene.link_colours(j) == ([expected[j]] * len(normal[j]) if j in expected else normal[j])

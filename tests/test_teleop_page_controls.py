@@ -281,6 +281,6 @@ def test_the_joints_at_a_limit_are_one_line_each_and_the_line_clears(page: Simpl
                     heartbeat_error=None, loop_error=None)
     assert page.blocks.content.split("\n\n") == [
         "**arm A joint 5 (joint5) at its upper limit blocks the commanded v_z, w_y**",
-        "arm A joint 2 (joint2) at its lower limit: the autonomy yields so the commanded motion goes on"]
+        "arm A joint 2 (joint2) at its lower limit: the autonomous part of the law yields to it"]
     page.panel.show_blocks(_snapshot())  # the display thread's fast path: the block ended
     assert page.blocks.content == "arm A: no joint at a limit"

@@ -39,14 +39,11 @@ def _summary(result: TrialResult) -> str:
             f"RTF={m['duration'] / m['wall_time']:.2f}")
 
 
-# SR, subject 0 (the one known failure among subject 0's conditions): in the near phase the alignment
-# (eq 11) and the operator's descent turn A's wrist (joint 5) into its upper limit at t = 6 s; the
-# rate limiter now brakes it 5 mrad short of the limit, where the joint-limit barrier h_J is 80 J, and
-# SR has no cue to tell the operator: the descent is blocked, the simulated operator backs off and
-# retries until the timeout (docs/control.md, "What is still failing"). Before the joint-rate limits
-# the plant let the wrist stop on the limit and the trial succeeded; no honest fix found yet.
-_KNOWN_FAILURES = {"SR": "SR subject 0: A's wrist held at its joint limit in the near phase, no cue in SR; "
-                         "the operator retries until the timeout (docs/control.md)"}
+# SR, subject 0 was a known failure here until shared control yielded to the joint limits: in the near
+# phase eq 11's alignment and the operator's descent turned A's wrist (joint 5) into its upper limit at
+# t = 6 s, where the rate limiter braked it and the descent stalled (docs/control.md, "Yielding to the
+# joint limits"). Every condition of subject 0 now completes.
+_KNOWN_FAILURES: dict[str, str] = {}
 
 
 @pytest.mark.parametrize("name", [pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=_KNOWN_FAILURES[c]))

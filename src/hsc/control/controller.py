@@ -60,6 +60,7 @@ _FORCE_SATURATED = ControlStatus.FORCE_SATURATED.value
 _A_TARGET_TOO_CLOSE = ControlStatus.A_TARGET_TOO_CLOSE.value
 _CUE_STIFFNESS_LIMITED = ControlStatus.CUE_STIFFNESS_LIMITED.value
 _A_DESCENT_STEP_LIMITED = ControlStatus.A_DESCENT_STEP_LIMITED.value
+_A_COMMAND_BLOCKED = ControlStatus.A_COMMAND_BLOCKED.value
 _OUTPUT_GUARDED = ControlStatus.OUTPUT_GUARDED.value
 _RATE_FLAGS = {"a": (ControlStatus.A_ACCELERATION_LIMITED.value, ControlStatus.A_JERK_LIMITED.value,
                      ControlStatus.A_VELOCITY_SCALED.value, ControlStatus.A_POSITION_BRAKED.value),
@@ -290,6 +291,9 @@ class SharedController:
         if self.limiters:
             qdot_a, qdot_b, flags = self._limit_both(qdot_a, qdot_b, observation)
             status |= flags
+        blocks = self._blocks(law, a, u_m if S is None else S @ u_m, observation.q_a)
+        if any(block.directions for block in blocks):  # eq 8 too: a joint limit cuts a commanded axis
+            status |= _A_COMMAND_BLOCKED
         status = ControlStatus(status | a.status.value | b.status.value)
         applied = interface_map(law, self.params, self.R_world_master, null_space_world=a.N_world,
                                 translation_only=bool(a.status.value & _A_TARGET_TOO_CLOSE), selection=a.selection,
@@ -297,7 +301,7 @@ class SharedController:
         return Command(qdot_a, qdot_b, force, mode, status,
                        self._locked_axes(law, bool(a.status.value & _A_TARGET_TOO_CLOSE)),
                        cost, feature, a.distance, raw, kin_a.T_world_tool, kin_b.T_world_tool, a.qdot, b.qdot, S,
-                       applied, self._blocks(law, a, u_m if S is None else S @ u_m, observation.q_a))
+                       applied, blocks)
 
     def _guarded(self, observation: Observation, kin_a: ArmKinematics, kin_b: ArmKinematics, cost: CostEvaluation,
                  status: int) -> Command:

@@ -100,7 +100,7 @@ class JointBlock:
         where = f"arm A joint {self.joint + 1} ({self.name}) at its {self.limit} limit"
         if self.directions:
             return f"{where} blocks the commanded {', '.join(self.directions)}"
-        return f"{where}: the autonomy yields so the commanded motion goes on"
+        return f"{where}: the autonomous part of the law yields to it"
 
 
 def _pinv(M: np.ndarray) -> np.ndarray:
