@@ -121,7 +121,8 @@ def yield_to_joint_limits(J: np.ndarray, basis: np.ndarray, operator_columns: np
         J: (6, n) J_A in world axes at the TCP.
         basis: (6, 6) E, a basis of twists (world axes) in which the law's twist is u = E c.
         operator_columns: (6,) bool, the columns of E the operator drives.
-        operator_from_master: (m1, 6) M, the operator's coordinates per master twist: c[op] = M u_m.
+        operator_from_master: (m1, 6) M, the operator's coordinates per master twist: c[op] = M u_m; M is
+            ``gain`` times a matrix with orthonormal rows.
         u: (6,) the law's twist, world axes (before any speed scaling).
         qdot_law: (n,) A u, the law's joint velocities.
         lo, hi: (n,) [rad/s] the box, lo <= 0 <= hi (the braking caps toward each limit).
@@ -163,9 +164,10 @@ def yield_to_joint_limits(J: np.ndarray, basis: np.ndarray, operator_columns: np
         x2 = J2P_pinv @ (b - J2 @ (q_s + x1))
         qdot = q_s + x1 + x2
         X = (np.eye(n) - J2P_pinv @ J2) @ J1W_pinv
-    # what of the operator's coordinates the saturated joints left undone, in master axes
+    # what of the operator's coordinates the saturated joints left undone, in master axes; M is k times a
+    # matrix with orthonormal rows (a selection of master axes, or the view's rotation), so M^+ = M^T / k^2
     M = np.asarray(operator_from_master, dtype=float)
-    shortfall = _pinv(M) @ (a - J1 @ qdot)
+    shortfall = (M.T / (gain * gain)) @ (a - J1 @ qdot)
     return LimitYield(qdot, X @ M, tuple(saturated), tuple(sides), shortfall, float(gain))
 
 

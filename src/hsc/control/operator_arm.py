@@ -225,12 +225,16 @@ def _task_basis(near: bool, N_world: np.ndarray, T_world_gripper: np.ndarray, p:
     fallback: E = I, the operator drives the translation, k T u_m (k = k_A1 far, k_A2 in the fallback).
     """
     if near:
-        t1 = np.cross(p, [1.0, 0.0, 0.0] if abs(p[0]) < 0.9 else [0.0, 1.0, 0.0])
-        t1 /= np.linalg.norm(t1)
-        t2 = np.cross(p, t1)
+        P = skew(p)  # P t = p x t
+        t1 = P[:, 0] if abs(p[0]) < 0.9 else P[:, 1]  # p x e_x, or p x e_y when p is near e_x
+        t1 = t1 / math.sqrt(float(t1 @ t1))
+        t2 = P @ t1
         R_g = T_world_gripper[:3, :3]
-        pointing = [np.concatenate([R_g @ (-t / d), R_g @ (-np.cross(p, t))]) for t in (t1, t2)]
-        basis = np.column_stack([N_world, *pointing])
+        basis = np.empty((6, 6))
+        basis[:, :4] = N_world
+        for column, t in ((4, t1), (5, t2)):
+            basis[:3, column] = R_g @ (-t / d)
+            basis[3:, column] = -(R_g @ (P @ t))
         kept = [int(c) for c in components if c >= 0]
         operator_columns = np.array([c >= 0 for c in components] + [False, False])
         M = np.zeros((len(kept), 6))
