@@ -258,3 +258,20 @@ def test_the_yield_is_a_parameter_and_needs_the_rate_limiter(system) -> None:
     assert dataclasses.fields(hsc.ControlParams)  # the field is part of the validated set
     with pytest.raises(hsc.errors.InvalidParameter):
         hsc.paper_system(system.params.with_overrides({"control.joint_limit_yield": "maybe"}))
+
+
+def test_a_degenerate_solve_leaves_the_paper_law() -> None:
+    """A singular basis or non-finite numbers give None (the paper's law, braked by the limiter), never a
+    NaN or a traceback."""
+    J = np.eye(6)
+    u = np.full(6, 0.1)
+    lo, hi = np.full(6, -0.01), np.full(6, 0.01)
+    op = np.array([True, True, True, False, False, False])
+    M = np.hstack([np.eye(3), np.zeros((3, 3))])
+    assert yield_to_joint_limits(J, np.zeros((6, 6)), op, M, u, u, lo, hi, 1.0) is None
+    bad = np.eye(6)
+    bad[0, 0] = np.nan
+    assert yield_to_joint_limits(bad, np.eye(6), op, M, u, u, lo, hi, 1.0) is None
+    result = yield_to_joint_limits(J, np.eye(6), op, M, u, u, lo, hi, 1.0)
+    assert result is not None and np.all(np.isfinite(result.qdot))
+    assert np.all(result.qdot <= hi + 1e-12) and np.all(result.qdot >= lo - 1e-12)

@@ -115,7 +115,8 @@ def yield_to_joint_limits(J: np.ndarray, basis: np.ndarray, operator_columns: np
                           operator_from_master: np.ndarray, u: np.ndarray, qdot_law: np.ndarray,
                           lo: np.ndarray, hi: np.ndarray, gain: float) -> LimitYield | None:
     """The command re-solved with the operator's coordinates first (module docstring), or None when
-    ``qdot_law`` is inside the box (the paper's law stands).
+    ``qdot_law`` is inside the box (the paper's law stands) or the solve is degenerate (a singular basis,
+    a non-finite result: the paper's law then stands too, and the rate limiter brakes it).
 
     Args:
         J: (6, n) J_A in world axes at the TCP.
@@ -133,7 +134,12 @@ def yield_to_joint_limits(J: np.ndarray, basis: np.ndarray, operator_columns: np
     if not outside.any():
         return None
     n = J.shape[1]
-    coordinates = np.linalg.solve(basis, np.column_stack([J, u]))  # E^-1 [J u]
+    try:
+        coordinates = np.linalg.solve(basis, np.column_stack([J, u]))  # E^-1 [J u]
+    except np.linalg.LinAlgError:  # a degenerate basis: the paper's law, braked by the rate limiter
+        return None
+    if not np.all(np.isfinite(coordinates)):
+        return None
     Jc, c = coordinates[:, :n], coordinates[:, n]
     op = np.asarray(operator_columns, dtype=bool)
     J1, J2, a, b = Jc[op], Jc[~op], c[op], c[~op]
@@ -168,6 +174,8 @@ def yield_to_joint_limits(J: np.ndarray, basis: np.ndarray, operator_columns: np
     # matrix with orthonormal rows (a selection of master axes, or the view's rotation), so M^+ = M^T / k^2
     M = np.asarray(operator_from_master, dtype=float)
     shortfall = (M.T / (gain * gain)) @ (a - J1 @ qdot)
+    if not (np.all(np.isfinite(qdot)) and np.all(np.isfinite(X))):
+        return None  # never a non-finite command: the paper's law, braked by the rate limiter
     return LimitYield(qdot, X @ M, tuple(saturated), tuple(sides), shortfall, float(gain))
 
 
