@@ -247,6 +247,6 @@ class VideoRecorder:
         tmp = path.with_name(path.stem + ".part" + path.suffix)
         with imageio.get_writer(tmp, fps=self.fps, codec="libx264", macro_block_size=1, format="FFMPEG") as writer:
             for frame in self.frames:
-                writer.append_data(frame)  # type: ignore[attr-defined]
+                writer.append_data(frame)  # type: ignore[attr-defined, unused-ignore]
         os.replace(tmp, path)
         return path
