@@ -169,3 +169,27 @@ def test_felt_cue_and_motor_noise_follow_their_first_order_laws() -> None:
     assert np.std(noise) == pytest.approx(1.0, abs=0.06)
     lag1 = np.mean([np.corrcoef(noise[:-1, i], noise[1:, i])[0, 1] for i in range(6)])
     assert lag1 == pytest.approx(math.exp(-PLAN_PERIOD / NOISE_CORRELATION_TIME), abs=0.03)
+
+
+def test_the_operator_reads_from_the_published_map_whether_it_can_turn_the_gripper() -> None:
+    """yaw_commandable follows the Command's interface map: eq 8 and eq 11 (the roll the operator's) yes,
+    eq 13 (far: the orientation descends H) and the near fallback (translation only) no."""
+    from hsc.control.interface_map import interface_map
+    from hsc.control.status import Mode
+
+    operator, command, device = still_operator("S")
+    params = STUDY_PARAMS.control
+    T_tcp = np.eye(4)
+    T_tcp[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T_tcp[:3, 3] = [-0.25, -0.17, 0.473]
+    T_cube = np.eye(4)
+    T_cube[:3, 3] = [-0.05, 0.0, 0.225]
+    for mode, fallback, expected in ((Mode.FAR, False, False), (Mode.TELEOP, False, True),
+                                     (Mode.NEAR, True, False), (Mode.NEAR, False, True)):
+        published = dataclasses.replace(command, interface=interface_map(mode, params, translation_only=fallback,
+                                                                null_space_world=np.eye(6)[:, :4]))
+        operator.reset(device)
+        for k in range(operator.delay_ticks + operator.plan_every + 1):
+            operator.perceive(0.01 * k, T_tcp, T_cube, 0.085)
+            operator.plan(published, device)
+        assert operator.task.yaw_commandable is expected, (mode, fallback)

@@ -240,3 +240,25 @@ def test_a_gripper_that_moves_elsewhere_is_seen_not_to_follow_and_the_approach_c
     R_g = tcp_down(start)[:3, :3]
     x_after = task.grasp_rotation(R_g, cube_pose()[:3, :3])[:, 0]
     assert abs(float(x_after @ R_g[:, 0])) < 1e-9  # the finger axis a quarter turn from the current one
+
+
+def test_an_orientation_the_interface_does_not_give_is_not_waited_for() -> None:
+    """Far from the cube in shared control (eq 13) the orientation is the autonomy's: with the yaw off by
+    more than the tolerance the operator still ends APPROACH at the pre-grasp point and descends at full
+    rate; where it can turn the gripper (yaw_commandable) it waits for the orientation, as before."""
+    # 0.5 rad about the vertical from the grasp orientation, still pointing down
+    c, s_ = np.cos(0.5), np.sin(0.5)
+    yaw = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+    for commandable, expected in ((True, Phase.APPROACH), (False, Phase.DESCEND)):
+        task = _task("S")
+        task.yaw_commandable = commandable
+        T_g = tcp_down(CUBE + [0.0, 0.0, task.profile.approach_height])
+        T_g[:3, :3] = yaw @ T_g[:3, :3]
+        task.now = 0.0
+        task.goal_and_orientation(Percept(0.0, T_g, cube_pose(), 0.085))
+        assert task.orientation_error(Percept(0.0, T_g, cube_pose(), 0.085)) > task.profile.orientation_tolerance
+        assert task.phase is expected
+        if expected is Phase.DESCEND:
+            goal, _ = task.goal_and_orientation(Percept(0.02, T_g, cube_pose(), 0.085))
+            u = task.wanted_gripper_twist(Percept(0.02, T_g, cube_pose(), 0.085), goal, True)
+            assert u[2] < -0.5 * task.profile.peak_speed  # the descent is not held back by the yaw

@@ -29,7 +29,7 @@ from collections import deque
 import numpy as np
 
 from hsc.conditions import Condition
-from hsc.control.autonomy import APPROACH_COLUMN
+from hsc.control.autonomy import APPROACH_COLUMN, ROLL_COLUMN
 from hsc.control.controller import Command
 from hsc.control.status import Mode
 from hsc.devices.master_dynamics import MasterDevice
@@ -270,6 +270,9 @@ class SimulatedOperator:
             task.start()
         interface = command.interface
         task.approach_autonomous = interface is not None and APPROACH_COLUMN in interface.autonomous_columns
+        task.yaw_commandable = interface is None or interface.mode is Mode.TELEOP or (
+            interface.mode is Mode.NEAR and not interface.translation_only
+            and ROLL_COLUMN not in interface.autonomous_columns)
         goal, orient = task.goal_and_orientation(seen)
         if now < task.pause_until and not clutch.engaged:  # rotating the map mentally: hold still
             self.wanted_handle_twist = np.zeros(6)

@@ -175,6 +175,11 @@ class GraspTask:
         # whether the interface's autonomy drives the distance to the cube (an autonomy level with the
         # approach, hsc.control.autonomy); set by the operator from each tick's published map
         self.approach_autonomous = False
+        # whether the interface lets the operator turn the gripper about its approach axis now (eq 8, or eq
+        # 11 with the roll left to the operator); set by the operator from each tick's published map. Where it
+        # does not (eq 13 far from the object: the orientation descends H), the pre-grasp point is reached on
+        # the position alone: there is no orientation to wait for
+        self.yaw_commandable = True
 
     @property
     def gripper_closed(self) -> bool:
@@ -194,7 +199,8 @@ class GraspTask:
         p_c = T_c[:3, 3]
         if self.phase in (Phase.APPROACH, Phase.DESCEND):
             p_c = self.judged_cube_position(p_g, p_c)
-        ori_ok = self.orientation_error(seen) < prof.orientation_tolerance
+        # an orientation the interface does not let the operator command is not waited for (yaw_commandable)
+        ori_ok = self.orientation_error(seen) < prof.orientation_tolerance or not self.yaw_commandable
         if self.phase is Phase.BACK_OFF:
             if _norm(self._back_off_goal - p_g) < prof.position_tolerance:
                 self._enter(Phase.APPROACH)
@@ -394,7 +400,8 @@ class GraspTask:
             # align first, then go down: the descent slows to zero as the lateral (or orientation)
             # error grows from one to two tolerances (coarse-to-fine positioning)
             lateral = _norm(error[:2]) / prof.position_tolerance
-            tilt = self.orientation_error(seen) / prof.orientation_tolerance
+            # an orientation the interface does not let the operator command is not waited for (yaw_commandable)
+            tilt = self.orientation_error(seen) / prof.orientation_tolerance if self.yaw_commandable else 0.0
             error[2] *= min(1.0, max(0.0, 2.0 - max(lateral, tilt)))
         u[:3] = _capped(error, prof.feedback_gain, prof.peak_speed)
         if orient:
