@@ -75,6 +75,9 @@ def main(argv: list[str]) -> int:
         if not folder:
             print(f"report_studies: give LABEL=DIR, got {spec!r}", file=sys.stderr)
             return 2
+        if not (Path(folder) / "study.sqlite").is_file():
+            print(f"report_studies: {folder} holds no study (no study.sqlite)", file=sys.stderr)
+            return 2
         rows = _rows(Path(folder))
         holds, surplus, acc, jerk = [], [], [], []
         for row in rows:
