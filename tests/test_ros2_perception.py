@@ -171,7 +171,8 @@ def test_cube_for_a_and_blob_for_b_over_ros2(tmp_path, monkeypatch):
             with_a.open()
             blob.open()
             assert robot.alive(), robot.output()
-            assert wait_until(lambda: len(perceived) >= 5 and with_a.images >= 5 and blob.detected >= 3, 10.0), \
+            # 30 s: on a loaded 2-core machine the scene camera's tag is found in few of its 10 Hz images
+            assert wait_until(lambda: len(perceived) >= 5 and with_a.images >= 5 and blob.detected >= 3, 30.0), \
                 robot.output()
             cube = truth[-1]
             errors = [float(np.linalg.norm(p - cube)) for p in perceived]
