@@ -193,3 +193,26 @@ def test_the_operator_reads_from_the_published_map_whether_it_can_turn_the_gripp
             operator.perceive(0.01 * k, T_tcp, T_cube, 0.085)
             operator.plan(published, device)
         assert operator.task.yaw_commandable is expected, (mode, fallback)
+
+
+def test_the_visual_check_expects_the_law_s_whole_motion() -> None:
+    """Amendment 2: the motion the participant expects is the Command's tcp_twist_law (the operator's
+    part and the autonomy's). A gripper that moves as the law commands is followed; one that stays still
+    under the same command is not."""
+    from hsc.operator.task import STUCK_TIME
+
+    T_cube = np.eye(4)
+    T_cube[:3, 3] = [-0.05, 0.0, 0.225]
+    law = np.array([0.0, 0.04, 0.0, 0.0, 0.0, 0.0])  # [m/s] the law moves the TCP along +y (the autonomy's part)
+    for moves, expected in ((True, 0), (False, 1)):
+        operator, command, device = still_operator("S")
+        published = dataclasses.replace(command, tcp_twist_law=law)
+        operator.reset(device)
+        steps = int((operator.profile.visual_delay + 2 * STUCK_TIME) / 0.01)
+        for k in range(steps):
+            T_tcp = np.eye(4)
+            T_tcp[:3, :3] = np.diag([1.0, -1.0, -1.0])
+            T_tcp[:3, 3] = [-0.25, -0.17 + (law[1] * 0.01 * k if moves else 0.0), 0.473]
+            operator.perceive(0.01 * k, T_tcp, T_cube, 0.085)
+            operator.plan(published, device)
+        assert operator.task.not_following_count == expected, (moves, operator.task.not_following_count)

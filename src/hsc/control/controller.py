@@ -136,6 +136,9 @@ class Command:
     # the joints of arm A at a limit this tick and the commanded master axes each blocks
     # (hsc.control.joint_limit_yield.JointBlock; empty when no joint's speed toward its limit is capped)
     blocks: tuple[JointBlock, ...] = ()
+    # J_A qdot_a_law (6,): the TCP twist arm A's law commands this tick, operator's and autonomous parts
+    # together, world axes [m/s, rad/s] (before the rate limits; the simulated participant's expectation)
+    tcp_twist_law: np.ndarray | None = None
 
 
 class SharedController:
@@ -301,7 +304,7 @@ class SharedController:
         return Command(qdot_a, qdot_b, force, mode, status,
                        self._locked_axes(law, bool(a.status.value & _A_TARGET_TOO_CLOSE)),
                        cost, feature, a.distance, raw, kin_a.T_world_tool, kin_b.T_world_tool, a.qdot, b.qdot, S,
-                       applied, blocks)
+                       applied, blocks, kin_a.J_tool @ a.qdot)
 
     def _guarded(self, observation: Observation, kin_a: ArmKinematics, kin_b: ArmKinematics, cost: CostEvaluation,
                  status: int) -> Command:

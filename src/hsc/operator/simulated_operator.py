@@ -279,11 +279,15 @@ class SimulatedOperator:
             self.hand.command(np.zeros(6))
             return
         G, u_handle = self._aim(command, seen, goal, orient)
-        # the progress check counts the motion the operator wants; the visual comparison the motion its hand
-        # produced (the handle's measured twist through the map applied, the stiffness bound's S included):
-        # what it did against what it sees
-        produced = device.twist if command.channel_scaling is None else command.channel_scaling.dot(device.twist)
-        if task.blocked(seen, goal, G.dot(u_handle), clutch.engaged, G.dot(produced)):  # now backing off
+        # the progress check counts the motion the operator wants; the visual comparison the motion the
+        # interface makes of what its hand did: the law's whole TCP twist (the operator's part and, in shared
+        # control, the autonomy's; amendment 2, docs/human-model.md) against what it sees
+        if command.tcp_twist_law is not None:
+            produced = command.tcp_twist_law
+        else:  # a Command without it: the operator's part alone, through the map applied
+            S = command.channel_scaling
+            produced = G.dot(device.twist if S is None else S.dot(device.twist))
+        if task.blocked(seen, goal, G.dot(u_handle), clutch.engaged, produced):  # now backing off
             goal, orient = task.goal_and_orientation(seen)
             G, u_handle = self._aim(command, seen, goal, orient)
         noise = self._noise if self._noise_scale is None else self._noise * self._noise_scale
