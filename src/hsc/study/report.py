@@ -11,6 +11,7 @@ from typing import Any
 from hsc.study.analysis import analyze_store, store_frame
 from hsc.study.figures import FIG5_STEM, autonomy_figure, fig5
 from hsc.study.report_autonomy import render_autonomy
+from hsc.study.report_format import p_value as _p
 from hsc.study.report_plan import render_planned
 from hsc.study.report_questionnaire import render_questionnaire
 from hsc.study.report_robust import normality_caveat, render_robust
@@ -51,12 +52,6 @@ def _f(value: float | None, digits: int = 3) -> str:
 
 def _g(value: float | None) -> str:
     return "-" if value is None else f"{value:.4g}"
-
-
-def _p(value: float | None) -> str:
-    if value is None:
-        return "-"
-    return "< 0.001" if value < 0.001 else f"{value:.3f}"
 
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:

@@ -5,19 +5,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from hsc.study.report_format import number as _f
+from hsc.study.report_format import p_value as _p
 from hsc.study.stats import METRIC_LABELS, significance_mark
-
-
-def _f(value: float | None, digits: int = 3) -> str:
-    if value is None:
-        return "-"
-    return "inf" if value == float("inf") else f"{value:.{digits}g}"
-
-
-def _p(value: float | None) -> str:
-    if value is None:
-        return "-"
-    return "< 0.001" if value < 0.001 else f"{value:.3f}"
 
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
