@@ -33,7 +33,10 @@ ROBOT_TIMEOUT = 0.5
 
 
 class Monitor:
-    """Records arrival time (monotonic) and content of the graph's messages."""
+    """Records arrival time (monotonic) and content of the graph's messages, and for the twists and arm
+    commands also their publishers' send times (DDS source timestamps, ns of the system clock): one
+    executor thread processes the subscriptions one after the other, so after a stall of this process
+    arrival times can put a command sent before the last twist after it; send times cannot."""
 
     def __init__(self, domain_id: int) -> None:
         from geometry_msgs.msg import TwistStamped
@@ -46,6 +49,8 @@ class Monitor:
         self.lock = threading.Lock()
         self.commands: dict[str, list[tuple[float, np.ndarray]]] = {"a": [], "b": []}
         self.twists: list[float] = []
+        self.twists_sent: list[int] = []  # [ns] source timestamps of the twists
+        self.commands_sent: dict[str, list[int]] = {"a": [], "b": []}  # [ns] aligned with commands
         self.sim_status: dict[str, Any] = {}
         self.hsc_status: list[dict[str, Any]] = []
         n = self.ros.node
@@ -53,16 +58,21 @@ class Monitor:
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         for which in ("a", "b"):
             n.create_subscription(Float64MultiArray, f"/arm_{which}/forward_velocity_controller/commands",
-                                  lambda msg, which=which: self._command(which, msg), qos)
-        n.create_subscription(TwistStamped, "/master/twist", lambda msg: self.twists.append(time.monotonic()),
-                              qos)
+                                  lambda msg, info, which=which: self._command(which, msg, info), qos)
+        n.create_subscription(TwistStamped, "/master/twist", self._twist, qos)
         n.create_subscription(String, "/sim/status", self._sim_status, qos)
         n.create_subscription(String, "/hsc/status", lambda msg: self.hsc_status.append(json.loads(msg.data)),
                               qos)
 
-    def _command(self, which: str, msg: Any) -> None:
+    def _command(self, which: str, msg: Any, info: Any) -> None:
         with self.lock:
             self.commands[which].append((time.monotonic(), np.array(msg.data, dtype=float)))
+            self.commands_sent[which].append(int(info["source_timestamp"]))
+
+    def _twist(self, msg: Any, info: Any) -> None:
+        with self.lock:
+            self.twists.append(time.monotonic())
+            self.twists_sent.append(int(info["source_timestamp"]))
 
     def _sim_status(self, msg: Any) -> None:
         self.sim_status = json.loads(msg.data)
@@ -178,9 +188,15 @@ def test_device_lost_stops_arm_a_then_ctrl_c_stops_both(graph):
     b_after = [v for _, v in after_last_twist("b", last_twist + DEVICE_TIMEOUT + 2 * PERIOD)]
     zero_at = next(t for t, v in after if np.all(v == 0.0))
     assert all(np.all(v == 0.0) for t, v in after if t >= zero_at), "arm A moved again without the device"
-    # at most timeout/period + 1 ticks may still move arm A after the last twist (+1: the monitor
-    # stamps the twist a little after hsc received it); this holds however late the loop runs
-    moving = [t for t, v in after if t < zero_at]
+    # at most timeout/period + 1 ticks may still move arm A after the last twist was sent (+1: the tick
+    # that had it in flight); this holds however late the loop runs. Counted on the publishers' send
+    # times, which a stall of this process cannot reorder (Monitor)
+    with monitor.lock:
+        last_sent = monitor.twists_sent[-1]
+        sent = [(s, v) for s, (_, v) in zip(monitor.commands_sent["a"], monitor.commands["a"], strict=True)
+                if s > last_sent]
+    zero_sent = next(s for s, v in sent if np.all(v == 0.0))
+    moving = [s for s, v in sent if s < zero_sent]
     assert len(moving) <= round(DEVICE_TIMEOUT / PERIOD) + 2, f"{len(moving)} ticks moved arm A without the device"
     # in time too, when the loop kept its grid meanwhile (the machine is shared: a loaded one makes
     # every tick late, and then the period, not the dead man, sets the delay)
