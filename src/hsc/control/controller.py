@@ -29,7 +29,7 @@ from hsc.control.autonomy import autonomy_level
 from hsc.control.guard import all_finite, bounded_vector, check_feature, guard_outputs
 from hsc.control.guidance import guidance_force, saturated
 from hsc.control.interface_map import InterfaceMap, interface_map
-from hsc.control.joint_limit_yield import JointBlock, joint_blocks
+from hsc.control.joint_limit_yield import BOX_TOLERANCE, JointBlock, joint_blocks
 from hsc.control.limits import (
     ACCELERATION_LIMITED,
     JERK_LIMITED,
@@ -247,7 +247,8 @@ class SharedController:
         R_object = None
         if law is Mode.NEAR and self.autonomy.roll and observation.object_a_rotation is not None:
             R_object = rotation_matrix(observation.object_a_rotation, "observation.object_a_rotation")
-        box = self._joint_box(observation.q_a)
+        caps = self._braking_caps(observation.q_a)  # once per tick: the yield's box and the blocks' test
+        box = caps if self._yields else None
         a = operator_arm_command(law, kin_a, u_m, p_object, cost.grad_a, system.arm_a.qdot_max, self.params,
                                  self.R_world_master, held, self.autonomy, R_object, box)
         too_close = bool(a.status.value & _A_TARGET_TOO_CLOSE)
@@ -294,7 +295,7 @@ class SharedController:
         if self.limiters:
             qdot_a, qdot_b, flags = self._limit_both(qdot_a, qdot_b, observation)
             status |= flags
-        blocks = self._blocks(law, a, u_m if S is None else S @ u_m, observation.q_a)
+        blocks = self._blocks(law, a, u_m if S is None else S @ u_m, caps)
         if any(block.directions for block in blocks):  # eq 8 too: a joint limit cuts a commanded axis
             status |= _A_COMMAND_BLOCKED
         status = ControlStatus(status | a.status.value | b.status.value)
@@ -325,26 +326,32 @@ class SharedController:
     def _joint_box(self, q_a: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """(lo, hi) (n_a,) [rad/s]: the speeds toward A's joint limits the rate limiter allows at q_a
         (JointRateLimiter.braking_caps), or None when shared control does not yield (hsc.control.joint_limit_yield)."""
-        if not self._yields:
+        return self._braking_caps(q_a) if self._yields else None
+
+    def _braking_caps(self, q_a: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(lo, hi) (n_a,) [rad/s] of JointRateLimiter.braking_caps at q_a, or None without arm A's rate limiter
+        or joint range."""
+        limiter = self.limiters.get("a")
+        if limiter is None or limiter.q_min is None:
             return None
-        up, down = self.limiters["a"].braking_caps(np.asarray(q_a, dtype=float))
+        up, down = limiter.braking_caps(np.asarray(q_a, dtype=float))
         return -down, up
 
-    def _blocks(self, law: Mode, a: OperatorCommand, u_m: np.ndarray, q_a: np.ndarray) -> tuple[JointBlock, ...]:
+    def _blocks(self, law: Mode, a: OperatorCommand, u_m: np.ndarray,
+                caps: tuple[np.ndarray, np.ndarray] | None) -> tuple[JointBlock, ...]:
         """The joints of A at a limit and the commanded axes each blocks: from the yielded law (shared
         control), or, for eq 8 (and shared control that does not yield), the joints whose law speed leaves
-        the braking box, with the axes that push them there."""
+        the braking box ``caps`` (:meth:`_braking_caps`), with the axes that push them there."""
         names = self.system.arm_a.joint_names
         limit_yield = a.limit_yield
         if limit_yield is not None:
             return joint_blocks(names, limit_yield.saturated, limit_yield.sides, limit_yield.operator_map, u_m,
                                 limit_yield.shortfall, True)
-        limiter = self.limiters.get("a")
-        if limiter is None or limiter.q_min is None:
+        if caps is None:
             return ()
-        up, down = limiter.braking_caps(np.asarray(q_a, dtype=float))
+        lo, hi = caps
         qdot = a.qdot
-        over = np.flatnonzero((qdot > up + 1e-9) | (qdot < -down - 1e-9))
+        over = np.flatnonzero((qdot > hi + BOX_TOLERANCE) | (qdot < lo - BOX_TOLERANCE))
         if over.size == 0:
             return ()
         G, _k = channel_map(law, a, self.params, self.R_world_master, bool(a.status.value & _A_TARGET_TOO_CLOSE))

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BLOCK_SHARE", "JointBlock", "LimitYield", "joint_blocks", "yield_to_joint_limits"]
+__all__ = ["BLOCK_SHARE", "JointBlock", "LimitYield", "joint_blocks", "leaves_box", "yield_to_joint_limits"]
 
 MASTER_AXES = ("v_x", "v_y", "v_z", "w_x", "w_y", "w_z")  # u_m = [v; w], master frame M
 BOX_TOLERANCE = 1e-9  # [rad/s] a joint this far outside its box counts as inside (rounding)
@@ -111,6 +111,11 @@ def _pinv(M: np.ndarray) -> np.ndarray:
     return np.linalg.pinv(M, rcond=_DAMPING)
 
 
+def leaves_box(qdot: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether a joint velocity (n,) [rad/s] leaves the box lo <= qdot <= hi by more than BOX_TOLERANCE."""
+    return bool(np.any(qdot > hi + BOX_TOLERANCE) or np.any(qdot < lo - BOX_TOLERANCE))
+
+
 def yield_to_joint_limits(J: np.ndarray, basis: np.ndarray, operator_columns: np.ndarray,
                           operator_from_master: np.ndarray, u: np.ndarray, qdot_law: np.ndarray,
                           lo: np.ndarray, hi: np.ndarray, gain: float) -> LimitYield | None:
@@ -130,8 +135,7 @@ def yield_to_joint_limits(J: np.ndarray, basis: np.ndarray, operator_columns: np
         gain: [-] k of M (recorded for the cue, :attr:`LimitYield.gain`).
     """
     qdot_law = np.asarray(qdot_law, dtype=float)
-    outside = (qdot_law > hi + BOX_TOLERANCE) | (qdot_law < lo - BOX_TOLERANCE)
-    if not outside.any():
+    if not leaves_box(qdot_law, lo, hi):
         return None
     n = J.shape[1]
     try:

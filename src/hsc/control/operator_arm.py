@@ -18,7 +18,7 @@ from hsc.arm import ArmKinematics
 from hsc.control import _operator_arm_kernels
 from hsc.control._kinematic_kernels import scale_to_limits
 from hsc.control.autonomy import DEFAULT_AUTONOMY, AutonomyLevel, autonomy_level
-from hsc.control.joint_limit_yield import BLOCK_SHARE, LimitYield, yield_to_joint_limits
+from hsc.control.joint_limit_yield import BLOCK_SHARE, LimitYield, leaves_box, yield_to_joint_limits
 from hsc.control.status import ControlStatus, Mode
 from hsc.errors import InvalidConfiguration, InvalidParameter
 from hsc.geometry import skew
@@ -201,15 +201,19 @@ def operator_arm_command(mode: Mode, kin_a: ArmKinematics, u_m: np.ndarray, p_wo
     near = mode is Mode.NEAR and not too_close
     limit_yield = None
     if joint_box is not None and mode is not Mode.TELEOP:
-        basis, operator_columns, M, gain = _task_basis(near, N_world, kin_a.T_world_tool, p, d, components, R,
-                                                       params, mode)
-        limit_yield = yield_to_joint_limits(kin_a.J_tool, basis, operator_columns, M, u, A @ u, *joint_box, gain)
-        if limit_yield is not None:
-            qdot, scaled = scale_to_limits(limit_yield.qdot, _f64(qdot_max))
-            status = (status & ~_A_VELOCITY_SCALED) | (_A_VELOCITY_SCALED if scaled else 0) | _A_AUTONOMY_YIELDED
-            commanded = np.abs(_f64(u_m)) * (M.any(axis=0))
-            if np.any(np.abs(limit_yield.shortfall) >= BLOCK_SHARE * np.maximum(commanded, 1e-9)):
-                status |= _A_COMMAND_BLOCKED
+        lo, hi = joint_box
+        qdot_law = A @ u
+        if leaves_box(qdot_law, lo, hi):  # the task basis only in the ticks that need it
+            basis, operator_columns, M, gain = _task_basis(near, N_world, kin_a.T_world_tool, p, d, components, R,
+                                                           params, mode)
+            limit_yield = yield_to_joint_limits(kin_a.J_tool, basis, operator_columns, M, u, qdot_law, lo, hi, gain)
+            if limit_yield is not None:
+                qdot, scaled = scale_to_limits(limit_yield.qdot, _f64(qdot_max))
+                status = ((status & ~_A_VELOCITY_SCALED) | (_A_VELOCITY_SCALED if scaled else 0)
+                          | _A_AUTONOMY_YIELDED)
+                commanded = np.abs(_f64(u_m)) * (M.any(axis=0))
+                if np.any(np.abs(limit_yield.shortfall) >= BLOCK_SHARE * np.maximum(commanded, 1e-9)):
+                    status |= _A_COMMAND_BLOCKED
     return OperatorCommand(qdot, u, A, N_world if near else None, p, d, ControlStatus(status),
                            level.selection if near else None, limit_yield)
 
