@@ -16,14 +16,9 @@ from typing import Any
 import pandas as pd
 
 from hsc.study.plan import FAILED_RULE_LABELS, POSTHOC_TEST_LABELS, TEST_LABELS, AnalysisPlan
+from hsc.study.report_format import number as _number
 from hsc.study.robust import art_anova, count_model, holm, mixed_model, posthoc
 from hsc.study.stats import METRIC_LABELS, cochran_q_success, describe, friedman_success, json_number, rm_anova
-
-
-def _number(value: float | None, digits: int = 3) -> str:
-    if value is None:
-        return "-"
-    return "inf" if math.isinf(value) else f"{value:.{digits}g}"
 
 
 def _has_data(frame: pd.DataFrame, metric: str) -> bool:
