@@ -125,8 +125,10 @@ def fig5(stats: dict[str, Any], folder: str | Path, stem: str = FIG5_STEM, frame
         fig.delaxes(ax)
     n = stats.get("n_subjects", "?")
     interval = "bootstrap 95 % CI" if frame is not None else "Student-t 95 % CI"
+    planned = bool((stats.get("planned") or {}).get("primary", {}).get("metrics"))
+    source = "planned tests, Holm" if planned else "RM-ANOVA"
     fig.suptitle(f"Mean, {interval} and subjects (N = {n}); blue: shared control, orange: teleoperation, "
-                 "hatched: haptic cues; * p < .05, ** p < .01, *** p < .001 (RM-ANOVA)", fontsize=7)
+                 f"hatched: haptic cues; * p < .05, ** p < .01, *** p < .001 ({source})", fontsize=7)
     written = save_figure(fig, Path(folder) / stem)
     plt.close(fig)
     return written
