@@ -198,6 +198,71 @@ def test_blocked_operator_backs_off_and_judges_better() -> None:
 
 
 
+def test_a_gripper_seen_a_visual_delay_late_follows_its_command() -> None:
+    """Amendment 3 (docs/human-model.md): the view lags the command by the visual delay, so a quick
+    movement at the end of a window is seen in the next one. A gripper that follows the command exactly,
+    seen 0.28 s late, is not taken for one that does not follow; the same gripper stopped is blocked."""
+    from hsc.operator.task import STUCK_TIME
+
+    delay, dt = 0.28, 0.02  # [s] the paper population's visual delay is of this size (28 control ticks)
+    start = CUBE + [0.0, 0.3, 0.3]
+    # [s] commanded at 0.2 m/s toward the cube, else at rest: 6.6 cm in the last visual delay of the first
+    # window, hardly any of it seen there
+    burst = (STUCK_TIME - 0.05, STUCK_TIME + delay)
+    velocity = np.array([0.0, -0.2, 0.0])
+
+    def commanded(t: float) -> np.ndarray:
+        return velocity if burst[0] <= t < burst[1] else np.zeros(3)
+
+    def position(t: float, moving: bool) -> np.ndarray:  # the true gripper: follows the command
+        return start + velocity * (min(max(t, burst[0]), burst[1]) - burst[0]) * moving
+
+    for moving in (True, False):
+        task = _task("S")
+        t, blocked = delay, False
+        while t < 3 * STUCK_TIME and not blocked:
+            task.now = t
+            seen = Percept(t - delay, tcp_down(position(t - delay, moving)), cube_pose(), 0.085)
+            goal, _ = task.goal_and_orientation(seen)
+            blocked = task.blocked(seen, goal, np.concatenate([commanded(t), np.zeros(3)]), False)
+            t += dt
+        assert blocked is (not moving), moving  # the stopped one: by the progress check or the visual one
+        if moving:
+            assert task.not_following_count == 0 and task.phase is Phase.APPROACH
+
+
+def test_a_gripper_that_does_not_turn_as_commanded_is_grasped_by_the_other_faces() -> None:
+    """Amendment 3: the visual check compares the seen turning too. Commanded to turn about the vertical
+    (STUCK_EXPECTED_TURN and more over the window) while the seen gripper keeps its orientation, the
+    operator backs off and goes for the other pair of faces at once (no raise: a higher pre-grasp point
+    does not turn a wrist); the same turn seen, no block."""
+    from hsc.operator.task import STUCK_EXPECTED_TURN, STUCK_TIME
+
+    yaw_rate = 2.0 * STUCK_EXPECTED_TURN / STUCK_TIME  # [rad/s] about world z
+    start = CUBE + [0.0, 0.2, 0.3]
+
+    def pose(yaw: float) -> np.ndarray:
+        T = tcp_down(start)
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        T[:3, :3] = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]) @ T[:3, :3]
+        return T
+
+    for turning in (True, False):
+        task = _task("T")
+        x_before = pose(0.0)[:3, 0]
+        t, blocked = 0.0, False
+        while t < 2 * STUCK_TIME and not blocked:
+            task.now = t
+            seen = Percept(t, pose(yaw_rate * t if turning else 0.0), cube_pose(), 0.085)
+            goal, _ = task.goal_and_orientation(seen)
+            blocked = task.blocked(seen, goal, np.array([0.0, 0.0, 0.0, 0.0, 0.0, yaw_rate]), False)
+            t += 0.02
+        assert blocked is (not turning), turning
+        if not turning:
+            assert task.phase is Phase.BACK_OFF and task.not_following_count == 1 and task.raises == 0
+            assert task._face_axis is not None and abs(float(task._face_axis.dot(x_before))) < 1e-9
+
+
 def test_a_gripper_that_moves_elsewhere_is_seen_not_to_follow_and_the_approach_changes() -> None:
     """The gripper moves, but across the commanded direction: the progress check alone would not see it
     (it moves), the visual comparison of commanded and seen motion does (FOLLOW_SHARE) and the operator

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -27,8 +28,8 @@ from hsc.operator.subject import SubjectProfile
 
 __all__ = ["BACK_OFF_DISTANCE", "BIAS_LEARNING", "CLOSE_MIN_TIME", "CLOSE_SETTLE_RATE", "CLOSE_SETTLE_TIME",
            "DEPTH_BIAS_RANGE", "DOWN", "DROP_CHECK_HEIGHT", "FOLLOW_SHARE", "LIFT_HEIGHT", "MAX_RAISES",
-           "MISSED_GRASP_OPENING", "STUCK_EXPECTED",
-           "STUCK_PROGRESS", "STUCK_TIME", "GraspTask", "Percept", "Phase", "desired_rotation", "horizontal_unit"]
+           "MISSED_GRASP_OPENING", "STUCK_EXPECTED", "STUCK_EXPECTED_TURN", "STUCK_PROGRESS", "STUCK_TIME",
+           "GraspTask", "Percept", "Phase", "desired_rotation", "horizontal_unit"]
 
 DEPTH_BIAS_RANGE = 0.15  # [m] closer than this to the cube the depth misjudgement shrinks in proportion
 #                          (the gripper and the cube are judged against each other; at contact no error)
@@ -45,6 +46,7 @@ BACK_OFF_DISTANCE = 0.06  # [m] a blocked operator backs the gripper off this fa
 BIAS_LEARNING = 0.5  # [-] after a blocked approach the depth misjudgement shrinks by this factor
 FOLLOW_SHARE = 0.5  # [-] the gripper "does not follow" when it moved less than this share of the commanded motion
 #                     along the commanded direction over STUCK_TIME (with at least STUCK_EXPECTED commanded)
+STUCK_EXPECTED_TURN = 0.2  # [rad] ... and, for the gripper's turning, at least this much commanded turn (amendment 3)
 MAX_RAISES = 2  # the pre-grasp point is raised by BACK_OFF_DISTANCE after each blocked approach, at most this often
 DOWN = np.array([0.0, 0.0, -1.0])  # the gripper's approach axis z_G, pointing down (world)
 
@@ -160,8 +162,11 @@ class GraspTask:
         self._bias_scale = 1.0  # share of depth_bias left (BIAS_LEARNING after each blocked approach)
         # progress window: (start [s], distance to goal [m], phase, commanded motion toward it [m])
         self._progress: tuple[float, float, Phase, float] | None = None
-        # following window: (start [s], seen TCP there (3,) [m], commanded gripper displacement since (3,) [m])
-        self._following: tuple[float, np.ndarray, np.ndarray] | None = None
+        # following window, in the time of the percepts: (start [s], seen TCP pose there (4, 4)); the
+        # commanded gripper motions (decision time [s], displacement and turn (6,) [m, rad]) it is compared
+        # with, kept until they are seen
+        self._following: tuple[float, np.ndarray] | None = None
+        self._commanded: deque[tuple[float, np.ndarray]] = deque()
         # a changed approach after each block (docs/human-model.md, "A stall the participant sees"): the
         # pre-grasp point raised this many times, and the finger axis to grasp by (None: nearest to the current)
         self.raises = 0
@@ -290,9 +295,10 @@ class GraspTask:
         if goal is None or self.phase not in (Phase.APPROACH, Phase.DESCEND, Phase.BACK_OFF):
             self._progress = self._following = None
             return False
-        if self._not_following(seen, u_expected if u_produced is None else u_produced, clutched):
+        lagging = self._not_following(seen, u_expected if u_produced is None else u_produced, clutched)
+        if lagging is not None:
             self.not_following_count += 1
-            return self._block(seen)
+            return self._block(seen, turn=lagging == "turn")
         offset = goal - seen.T_world_gripper[:3, 3]
         distance = _norm(offset)
         ref = self._progress
@@ -309,40 +315,52 @@ class GraspTask:
             return False
         return self._block(seen)
 
-    def _not_following(self, seen: Percept, u_command: np.ndarray, clutched: bool) -> bool:
-        """Whether the seen gripper has not followed the handle: over STUCK_TIME the handle commanded at
-        least STUCK_EXPECTED of gripper motion (``u_command`` (6,): the gripper twist the handle's own motion
-        gives through the interface, any direction; none while clutched) and the gripper moved less than
-        FOLLOW_SHARE of it along the commanded direction."""
-        p = seen.T_world_gripper[:3, 3]
+    def _not_following(self, seen: Percept, u_command: np.ndarray, clutched: bool) -> str | None:
+        """Whether the seen gripper has not followed the handle, and how ("move" or "turn"; None: it
+        has): over STUCK_TIME the handle commanded at least STUCK_EXPECTED of gripper motion (or
+        STUCK_EXPECTED_TURN of turning; ``u_command`` (6,): the gripper twist the handle's own motion gives
+        through the interface, any direction; none while clutched) and the gripper moved (turned) less
+        than FOLLOW_SHARE of it along the commanded direction (about the commanded axis). Both are
+        taken over the same window of the percepts' time: a command shows in the view a visual delay
+        after it was given (amendment 3, docs/human-model.md)."""
+        T_g = seen.T_world_gripper
+        if not clutched:
+            self._commanded.append((self.now, u_command * self.decision_period))
         ref = self._following
         if ref is None:
-            self._following = (seen.t, p.copy(), np.zeros(3))
-            return False
-        start, p0, commanded = ref
-        if not clutched:
-            commanded = commanded + u_command[:3] * self.decision_period
-            self._following = (start, p0, commanded)
+            self._following = (seen.t, T_g.copy())
+            return None
+        start, T0 = ref
         if seen.t - start < STUCK_TIME:
-            return False
-        self._following = (seen.t, p.copy(), np.zeros(3))  # the next window
-        length = _norm(commanded)
-        if length < STUCK_EXPECTED:
-            return False
-        return float((p - p0).dot(commanded)) / length < FOLLOW_SHARE * length
+            return None
+        self._following = (seen.t, T_g.copy())  # the next window
+        commanded = np.zeros(6)
+        while self._commanded and self._commanded[0][0] < seen.t:
+            t_command, step = self._commanded.popleft()
+            if t_command >= start:
+                commanded += step
+        moved = T_g[:3, 3] - T0[:3, 3]
+        turned = so3_log(T_g[:3, :3] @ T0[:3, :3].T)  # [rad] world axes
+        for what, want, seen_change, least in (("move", commanded[:3], moved, STUCK_EXPECTED),
+                                               ("turn", commanded[3:], turned, STUCK_EXPECTED_TURN)):
+            length = _norm(want)
+            if length >= least and float(seen_change.dot(want)) / length < FOLLOW_SHARE * length:
+                return what
+        return None
 
-    def _block(self, seen: Percept) -> bool:
+    def _block(self, seen: Percept, turn: bool = False) -> bool:
         """The participant gives up this approach and changes it (docs/human-model.md, "A stall the
         participant sees"): back off, judge depth better, and come again another way: from a pre-grasp
         point BACK_OFF_DISTANCE higher after a block on the way there (at most MAX_RAISES times), with
-        the fingers on the other pair of faces after a block in the descent."""
+        the fingers on the other pair of faces after a block in the descent, or after a gripper seen not
+        to turn as commanded (``turn``, amendment 3)."""
         self._progress = self._following = None
         if self.phase is Phase.BACK_OFF:  # cannot back off further: approach again from here
             self._enter(Phase.APPROACH)
             return True
-        if self.phase is Phase.APPROACH and self.raises < MAX_RAISES:
+        if self.phase is Phase.APPROACH and self.raises < MAX_RAISES and not turn:
             self.raises += 1
-        elif self.phase is Phase.DESCEND or self.raises >= MAX_RAISES:
+        else:  # in the descent, after the raises, or a gripper that would not turn
             x_axis = seen.T_world_gripper[:3, 0]  # the other pair of faces: the finger axis turned a quarter
             self._face_axis = np.cross(DOWN, x_axis) if self._face_axis is None else np.cross(DOWN, self._face_axis)
         self.blocked_count += 1
