@@ -56,3 +56,12 @@ def test_profiles_module_stands_below_the_parameters() -> None:
     imported = {node.module for node in ast.walk(ast.parse(inspect.getsource(profiles)))
                 if isinstance(node, ast.ImportFrom)}
     assert not imported & {"hsc.params", "hsc.devices.master_dynamics", "hsc.devices.sim_master"}
+
+
+def test_wrist_rest_of_the_profiles() -> None:
+    assert device_profile("omega.6").wrist_rest == pytest.approx((0.0, math.pi / 4, 0.0))
+    assert device_profile("sigma.7").wrist_rest == (0.0, 0.0, 0.0)
+    for bad in ((0.0, 0.0), (0.0, math.nan, 0.0), (0.0, 4.0, 0.0), ("a", 0.0, 0.0)):
+        with pytest.raises(InvalidParameter, match="wrist_rest") as info:
+            DeviceProfile(wrist_rest=bad)  # type: ignore[arg-type]
+        assert "\n" not in str(info.value)

@@ -61,3 +61,29 @@ def test_clipped_wrench_refuses_what_cannot_be_rendered() -> None:
         clipped_wrench([0, 0, math.nan, 0, 0, 0], 10.0, 1.0, what="cue")
     with pytest.raises(InvalidConfiguration):
         clipped_wrench(np.zeros(3), 10.0, 1.0)
+
+
+# ---------------------------------------------------------------- the total cap at a device's rating
+def test_rated_wrench_caps_the_force_norm_with_its_direction():
+    from hsc.devices.saturation import rated_wrench
+
+    omega = device_profile("omega.6")  # 12 N, no torque
+    w = rated_wrench([12.0, 12.0, 12.0, 1.0, 0.0, 0.0], omega)  # per axis within 12 N: 20.8 N in norm
+    assert np.linalg.norm(w[:3]) == pytest.approx(12.0)
+    np.testing.assert_allclose(w[:3], 12.0 / np.sqrt(3) * np.ones(3))
+    np.testing.assert_allclose(w[3:], 0.0)
+    small = rated_wrench([3.0, -4.0, 0.0, 0.0, 0.0, 0.0], omega)  # 5 N: untouched
+    np.testing.assert_allclose(small, [3.0, -4.0, 0.0, 0.0, 0.0, 0.0])
+    sigma = device_profile("sigma.7")  # 0.2 N m
+    t = rated_wrench([0.0, 0.0, 0.0, 0.2, -0.2, 0.0], sigma)
+    assert np.linalg.norm(t[3:]) == pytest.approx(0.2)
+    np.testing.assert_allclose(t[3:], [0.2 / np.sqrt(2), -0.2 / np.sqrt(2), 0.0])
+
+
+@pytest.mark.parametrize("bad", [[np.nan, 0, 0, 0, 0, 0], [0, 0, np.inf, 0, 0, 0], [1.0, 2.0]])
+def test_rated_wrench_refuses_what_it_cannot_render(bad):
+    from hsc.devices.saturation import rated_wrench
+
+    with pytest.raises(InvalidConfiguration) as info:
+        rated_wrench(bad, device_profile("omega.6"))
+    assert "\n" not in str(info.value)

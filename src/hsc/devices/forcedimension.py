@@ -1,22 +1,20 @@
-"""Force Dimension haptic devices (omega.x, sigma.x, lambda.x, delta.x, Novint Falcon) as a
-:class:`~hsc.devices.base.HapticDevice`, through the ``forcedimension-core`` Python bindings of the
-vendor's DHD library (extra ``haptic-shared-control[forcedimension]``; the bindings load the vendor's ``libdrd``
-shared library when they are imported, so the Force Dimension SDK must be installed as well).
+"""Force Dimension haptic devices (omega.x, sigma.x, lambda.x) as a
+:class:`~hsc.devices.base.HapticDevice`, served by a native thread that calls the vendor's SDK
+library (libdrd) directly (:mod:`hsc.devices.servo`; the Force Dimension SDK must be installed, a
+C compiler builds the servo at first use).
 
 **Not tried on a device.** No Force Dimension device was available while this backend was
-written. Its mapping (frames, units, signs, saturation, buttons, the gravity-compensation call,
-the error messages, a lost device) is tested against a stand-in of the bindings' functions
-(``tests/standin_forcedimension.py``) whose names and signatures a test compares with the real
-bindings' source. What a device would add (the real sign of each axis, the wrist's rest frame,
-servo timing under load) is listed in docs/devices.md.
+written. Its mapping (frames, units, signs, caps, buttons, the SDK calls, the error messages, a lost
+device, the watchdog, the status and calibration checks) is tested against a stand-in of the SDK
+library (``tests/native/standin_libdrd.c``, a C library built by the tests, which the real
+``forcedimension-core`` bindings also load). What only a device can show is listed in docs/devices.md.
 
 Frames and units
 ----------------
 Force Dimension's device frame D (the vendors' user manuals): origin at the centre of the
 translational workspace, **x toward the operator, y to the operator's right, z up** (right-handed).
-The bindings return SI units: position [m], linear velocity [m/s], the wrist's rotation matrix
-R_D_wrist (identity with every wrist joint at zero), angular velocity [rad/s] in D; they take force
-[N] and torque [N m] in D.
+The SDK reads SI units: position [m], linear velocity [m/s], the wrist's rotation matrix
+R_D_wrist, angular velocity [rad/s] in D; it takes force [N] and torque [N m] in D.
 
 hsc's master frame M for a desk device (docs/devices.md), shared with the SpaceMouse backend:
 **x away from the operator, y to the operator's left, z up**. So by default
@@ -24,71 +22,100 @@ hsc's master frame M for a desk device (docs/devices.md), shared with the SpaceM
 
 - position ``p_M = R_M_device p_D`` [m], velocities ``v_M = R v_D`` [m/s], ``w_M = R w_D`` [rad/s];
 - rotation ``R_M_handle = R (R_D_wrist R_wrist_zero^T) R^T``: the wrist's rotation away from its
-  rest orientation ``R_wrist_zero`` (identity by default; the bindings note that an omega.6 reports
-  its wrist in a frame turned by pi/4 about y), with its axis expressed in M;
-- wrench: ``f_M`` is saturated per axis of M at the profile (``hsc.devices.saturation.saturate_wrench``: an
-  omega.6 profile renders no torque, a sigma.7 one renders +-0.2 N m), then
-  ``f_D = R^T f_M``, ``tau_D = R^T tau_M`` are sent with ``dhd.setForceAndTorque``.
+  rest orientation ``R_wrist_zero`` (by default the profile's ``wrist_rest``: pi/4 about the
+  device's y for an omega.6, whose SDK reports its wrist in a frame turned so), with its axis in M;
+- wrench: ``f_M`` is clamped at the device's rating (``hsc.devices.saturation.rated_wrench``: per
+  axis, then the force's norm at ``max_force`` and the torque's at ``max_torque``; an omega.6
+  renders no torque), then ``f_D = R^T f_M``, ``tau_D = R^T tau_M`` are held for the servo.
 
-The device's own servo
-----------------------
-A haptic device must have its force refreshed at about 1 kHz, while hsc's control loop runs at
-100 Hz. So, by default (``servo=True``), :meth:`open` starts a background thread at the profile's
-rate (1 kHz) that, every period, reads the state (pose, velocities, buttons), stamps it with
-``time.monotonic()`` at the read, and sends the *held* wrench: the last one :meth:`write_wrench`
-gave, saturated and in D. :meth:`read` returns the newest sample without touching the device, so
-``sample_age`` is the age of the last servo read (a stalled servo shows as a growing age, which
-the loop's timeout catches). Button presses are seen at the servo rate, so a short press toggles
-the gripper even between two control ticks. If no wrench arrives for ``wrench_timeout`` (the
-control loop died or stalled), the servo renders zero force. Python's thread timing is best
-effort: the period is kept with a deadline (no drift) and late periods are counted (``overruns``);
-what the device does between two late refreshes is up to its controller (not measured). With ``servo=False`` every
-:meth:`read` polls the device and every :meth:`write_wrench` sends at once (for tools and tests
-that drive the device from their own 1 kHz loop).
+The device's own servo and safety
+---------------------------------
+:meth:`open` loads the SDK library, opens the device and starts the servo thread, which runs in C
+at the profile's rate (1 kHz) outside Python's interpreter lock. Every period it reads the pose,
+velocities, buttons and status, stamps the reading with CLOCK_MONOTONIC (``time.monotonic()``), and
+sends the held wrench (zero when none arrived for ``wrench_timeout``, or when it is not finite),
+capped again at the rated force and torque. :meth:`read` returns the newest servo sample;
+``sample_age`` is its age (a stopped servo shows as a growing age, which the loop's timeout
+catches). A press of the gripper button is counted by the servo, so a short press toggles the
+gripper even between two control ticks.
 
-A failed read or write after :meth:`open` (the device unplugged or switched off) raises
-:class:`hsc.errors.DeviceLost`; the servo then stops and tries to send zero force.
+At open, before forces are enabled: the device must be calibrated (``drdIsInitialized``), or
+:meth:`open` refuses with one line saying what to do (``auto_init=True`` lets hsc run the SDK's
+``drdAutoInit``, which moves the handle by itself); gravity compensation is set; the SDK caps the
+force and torque at the profile's rating (``dhdSetMaxForce``/``dhdSetMaxTorque``, a second cap
+inside the SDK); the firmware watchdog is set (``dhdSetWatchdog``, ``watchdog`` seconds in steps
+of 125 us, at most 31.875 ms), so the device itself disables its forces when the host stops
+sending. Every tick the servo reads the device's status: whether forces are on and the brake
+engaged (the velocity threshold, the force button, the watchdog); :attr:`status` holds it and
+every change is reported as one line (``on_status``, standard error by default).
+
+A failed read or write after :meth:`open` (the device unplugged or switched off) stops the servo,
+which tries to send zero force; the next :meth:`read` raises :class:`hsc.errors.DeviceLost`.
 """
 
 from __future__ import annotations
 
-import contextlib
-import importlib
-import importlib.util
-import io
 import math
+import sys
 import threading
 import time
-import types
 from collections.abc import Callable
-from typing import Any
+from typing import NamedTuple
 
 import numpy as np
 
-from hsc.devices.backends import DeviceContext
+from hsc.devices.backends import DeviceContext, keyword_options
 from hsc.devices.base import DeviceSample
 from hsc.devices.profiles import DEVICE_PROFILES, DeviceProfile, device_profile
-from hsc.devices.saturation import saturate_wrench
-from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
+from hsc.devices.saturation import rated_wrench
+from hsc.devices.servo import NativeServo, ServoConfig, ServoSample, find_sdk_library
+from hsc.errors import DeviceError, DeviceUnavailable, InvalidConfiguration, InvalidParameter
+from hsc.geometry import so3_exp
 from hsc.validation import finite_vector, positive_number
 
-__all__ = ["DEFAULT_R_M_DEVICE", "ForceDimensionDevice", "profile_for_device_type"]
+__all__ = ["DEFAULT_R_M_DEVICE", "DeviceStatus", "ForceDimensionDevice", "from_run", "profile_for_device_type"]
 
 # M: x away from the operator, y left, z up; D: x toward the operator, y right, z up.
 DEFAULT_R_M_DEVICE = np.diag([-1.0, -1.0, 1.0])
 
-# forcedimension_core.constants.DeviceType values -> hsc profile names (CHAI3D's limits). The
-# omega.7 has the omega.6's passive wrist (no torque) and translational limits.
+# DHD device types (forcedimension_core.constants.DeviceType) -> hsc profile names (CHAI3D's
+# limits). The omega.7 has the omega.6's passive wrist (no torque) and translational limits.
 _PROFILE_OF_TYPE = {
     34: "omega.6", 36: "omega.6",  # OMEGA6_RIGHT, OMEGA6_LEFT
     35: "omega.6", 37: "omega.6",  # OMEGA7_RIGHT, OMEGA7_LEFT
     104: "sigma.7", 105: "sigma.7",  # SIGMA7_RIGHT, SIGMA7_LEFT
     108: "lambda.7", 109: "lambda.7",  # LAMBDA7_RIGHT, LAMBDA7_LEFT
 }
-_ERROR_TIMEOUT = 7  # forcedimension_core.constants.ErrorNum.TIMEOUT (velocity estimator not ready)
-_INSTALL_BINDINGS = "pip install 'haptic-shared-control[forcedimension]'"
-_INSTALL_SDK = ("install the Force Dimension SDK (3.16 or later) and set FDSDK to its folder "
-                "so that the bindings find libdrd")
+# the device's last force-off cause (dhdGetStatus, DHD_FORCEOFF_*)
+FORCE_OFF_CAUSES = {0: "none", 1: "the force button", 2: "the velocity threshold", 3: "the firmware watchdog",
+                    4: "software", 5: "a USB disconnection", 6: "the dead-man switch"}
+WATCHDOG_STEP = 125e-6  # [s] dhdSetWatchdog's unit
+WATCHDOG_MAX = 255 * WATCHDOG_STEP  # [s] its largest value (an unsigned char)
+
+
+class DeviceStatus(NamedTuple):
+    """What the device's status says of its forces, read every servo tick (dhdGetStatus)."""
+
+    forces_on: bool
+    brake_on: bool
+    force_off_cause: int  # DHD_FORCEOFF_*: 0 none, 1 button, 2 velocity, 3 watchdog, ...
+
+    @property
+    def rendering(self) -> bool:
+        return self.forces_on and not self.brake_on
+
+    def line(self, name: str) -> str:
+        """The one line reporting this status."""
+        if self.rendering:
+            return f"the Force Dimension {name}'s forces are on"
+        cause = FORCE_OFF_CAUSES.get(self.force_off_cause, f"code {self.force_off_cause}")
+        state = "brake engaged" if self.brake_on else "forces off"
+        return (f"the Force Dimension {name}'s cue is not rendered ({state}, cause: {cause}); press the device's "
+                "force button to turn forces on again")
+
+
+def _stderr(line: str) -> None:
+    print(f"hsc: {line}", file=sys.stderr, flush=True)
 
 
 def profile_for_device_type(device_type: int, name: str = "") -> DeviceProfile:
@@ -102,7 +129,10 @@ def profile_for_device_type(device_type: int, name: str = "") -> DeviceProfile:
 
 
 def _rotation(value: object, what: str) -> np.ndarray:
-    R = np.array(value, dtype=float)
+    try:
+        R = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        R = np.zeros(0)
     if (R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9)
             or np.linalg.det(R) < 0):
         raise InvalidConfiguration(f"{what} must be a proper 3x3 rotation matrix")
@@ -117,21 +147,6 @@ def _button_index(value: int | None, what: str) -> int | None:
     return value
 
 
-def _load_bindings() -> types.ModuleType:
-    """``forcedimension_core.dhd``, or DeviceUnavailable with one line naming what to install."""
-    try:
-        found = importlib.util.find_spec("forcedimension_core") is not None
-    except (ImportError, ValueError):
-        found = False
-    if not found:
-        raise DeviceUnavailable(f"the Force Dimension bindings are not installed: {_INSTALL_BINDINGS}")
-    try:
-        # the bindings print their own diagnosis when libdrd is missing: the one line below replaces it
-        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-            return importlib.import_module("forcedimension_core.dhd")
-    except (ImportError, OSError) as exc:  # the bindings load libdrd at import
-        raise DeviceUnavailable(f"the Force Dimension vendor library libdrd could not be loaded; "
-                                f"{_INSTALL_SDK}") from exc
 
 
 class ForceDimensionDevice:
@@ -141,25 +156,36 @@ class ForceDimensionDevice:
         profile: a :class:`DeviceProfile`, a name of ``hsc.devices.profiles.DEVICE_PROFILES``, or ``"auto"``
             (chosen at :meth:`open` from the device type; until then the omega.6 profile, which
             renders no torque). A profile with torque on a device without an active wrist is refused.
-        device_index: which connected device to open (``dhd.openID``); None opens the first.
+        device_index: which connected device to open (``drdOpenID``); None opens the first.
         R_M_device: (3, 3) rotation mapping device axes D to hsc's master axes M (default Rz(pi)).
-        R_wrist_zero: (3, 3) the wrist frame the device reports at the handle's rest orientation.
+        R_wrist_zero: (3, 3) the wrist frame the device reports at the handle's rest orientation
+            (default: the profile's ``wrist_rest``).
         gripper_button, clutch_button: DHD button indices (0 is the handle's main button) or None.
         gripper_toggle: a press of the gripper button toggles "close the gripper" (default); False:
             the gripper is closed while the button is held.
         gravity_compensation: ask the device to compensate the handle's weight (default True).
-        servo: run the device servo thread (see the module docstring).
         wrench_timeout: [s] the servo renders zero force when no wrench arrived for this long.
-        clock: the loop clock (``time.monotonic``) used to stamp samples.
+        watchdog: [s] the firmware watchdog (0 < watchdog <= 31.875 ms, rounded to 125 us), or 0 for
+            none (a host that stops then leaves the last force on).
+        auto_init: calibrate an uncalibrated device with ``drdAutoInit`` (it moves the handle by
+            itself); False (default): refuse to open it.
+        realtime: ask for real-time scheduling of the servo thread (kept normal when refused;
+            :attr:`realtime` says which).
+        sdk_library: the SDK library file (default: found as the vendor installs it,
+            :func:`hsc.devices.servo.find_sdk_library`).
+        on_status: called with one line at every change of the device's force status (default:
+            printed to standard error).
     """
 
     renders_force = True
 
     def __init__(self, profile: DeviceProfile | str = "omega.6", *, device_index: int | None = None,
-                 R_M_device: np.ndarray | None = None, R_wrist_zero: np.ndarray | None = None,
+                 R_M_device: object = None, R_wrist_zero: object = None,
                  gripper_button: int | None = 0, clutch_button: int | None = None, gripper_toggle: bool = True,
-                 gravity_compensation: bool = True, servo: bool = True, wrench_timeout: float = 0.1,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 gravity_compensation: bool = True, wrench_timeout: float = 0.1, watchdog: float = 0.02,
+                 auto_init: bool = False, realtime: bool = True, sdk_library: str | None = None,
+                 on_status: Callable[[str], None] | None = None) -> None:
+        owner = "ForceDimensionDevice"
         self._auto_profile = isinstance(profile, str) and profile.strip().lower() == "auto"
         if self._auto_profile:
             self.profile: DeviceProfile = DEVICE_PROFILES["omega.6"]
@@ -168,110 +194,90 @@ class ForceDimensionDevice:
         else:
             self.profile = device_profile(profile)
         if device_index is not None and (isinstance(device_index, bool) or not isinstance(device_index, int)
-                                         or device_index < 0):
-            raise InvalidParameter(f"ForceDimensionDevice.device_index must be None or an int >= 0, "
-                                   f"got {device_index!r}")
+                                         or not 0 <= device_index < 128):
+            raise InvalidParameter(f"{owner}.device_index must be None or an int 0..127, got {device_index!r}")
         self.device_index = device_index
         self.R_M_device = _rotation(DEFAULT_R_M_DEVICE if R_M_device is None else R_M_device, "R_M_device")
-        self.R_wrist_zero = _rotation(np.eye(3) if R_wrist_zero is None else R_wrist_zero, "R_wrist_zero")
+        self._R_wrist_zero_given = None if R_wrist_zero is None else _rotation(R_wrist_zero, "R_wrist_zero")
         self.gripper_button = _button_index(gripper_button, "gripper_button")
         self.clutch_button = _button_index(clutch_button, "clutch_button")
         if self.gripper_button is not None and self.gripper_button == self.clutch_button:
-            raise InvalidParameter("ForceDimensionDevice: gripper_button and clutch_button must differ")
-        self.gripper_toggle = bool(gripper_toggle)
-        self.gravity_compensation = bool(gravity_compensation)
-        self.servo = bool(servo)
-        self.wrench_timeout = positive_number(wrench_timeout, "ForceDimensionDevice.wrench_timeout", unit="s")
-        self._clock = clock
-        self.name = ""  # dhd.getSystemName once open
-        self.overruns = 0  # servo periods that ended after their deadline
-        self._dhd: Any = None
-        self._id = -1
-        self._has_wrist = False
-        self._lock = threading.Lock()
-        self._sample: DeviceSample | None = None
-        self._failure: str | None = None
-        self._held = (np.zeros(3), np.zeros(3))  # force [N], torque [N m] in D
-        self._held_stamp = -math.inf
+            raise InvalidParameter(f"{owner}: gripper_button and clutch_button must differ")
+        for name, flag in (("gripper_toggle", gripper_toggle), ("gravity_compensation", gravity_compensation),
+                           ("auto_init", auto_init), ("realtime", realtime)):
+            if not isinstance(flag, bool):
+                raise InvalidParameter(f"{owner}.{name} must be true or false, got {flag!r}")
+        self.gripper_toggle, self.gravity_compensation = gripper_toggle, gravity_compensation
+        self.auto_init, self.want_realtime = auto_init, realtime
+        self.wrench_timeout = positive_number(wrench_timeout, f"{owner}.wrench_timeout", unit="s")
+        if isinstance(watchdog, bool) or not isinstance(watchdog, int | float) or not math.isfinite(watchdog) \
+                or not 0.0 <= watchdog <= WATCHDOG_MAX + 1e-12 or 0.0 < watchdog < WATCHDOG_STEP:
+            raise InvalidParameter(f"{owner}.watchdog must be 0 (none) or {WATCHDOG_STEP * 1e6:.0f} us to "
+                                   f"{WATCHDOG_MAX * 1e3:.3f} ms [s], got {watchdog!r}")
+        self.watchdog = float(watchdog)
+        if sdk_library is not None and not (isinstance(sdk_library, str) and sdk_library.strip()):
+            raise InvalidParameter(f"{owner}.sdk_library must be a file name, got {sdk_library!r}")
+        self.sdk_library = sdk_library
+        if on_status is not None and not callable(on_status):
+            raise InvalidParameter(f"{owner}.on_status must be callable, got {on_status!r}")
+        self._on_status = _stderr if on_status is None else on_status
+        self.name = ""  # the SDK's device name once open
+        self.realtime = False  # the servo thread got real-time scheduling
+        self._servo: NativeServo | None = None
+        self._write_lock = threading.Lock()
+        self._held = np.zeros(6)  # the wrench held for the servo [N, N m] in D
         self._locks = np.zeros(6, dtype=bool)
-        self._gripper_closed = False
-        self._gripper_before = False
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._status: DeviceStatus | None = None
+        self._last_stamp = -math.inf
+
+    @property
+    def R_wrist_zero(self) -> np.ndarray:
+        """The wrist's rest frame: as given, else the profile's ``wrist_rest``."""
+        if self._R_wrist_zero_given is not None:
+            return self._R_wrist_zero_given
+        return so3_exp(np.array(self.profile.wrist_rest, dtype=float))
 
     # ------------------------------------------------------------------ open / close
     def open(self) -> None:
-        """Load the bindings, open the device, enable gravity compensation and forces, start the servo.
+        """Load the SDK, open the device, check and configure it, start the servo.
 
         Raises:
-            DeviceUnavailable: bindings or vendor library missing, no device, or it does not open.
+            DeviceUnavailable: no SDK library or C compiler, no device, it does not open, it is not
+                calibrated, or it refuses a setting (each with one line saying what to do).
             InvalidConfiguration: the profile renders torque but the device has no active wrist.
         """
-        if self._dhd is not None:
+        if self._servo is not None:
             return
-        dhd = _load_bindings()
-        count = dhd.getDeviceCount()
-        if count < 1:
-            raise DeviceUnavailable("no Force Dimension device found: plug it in, switch it on and check the "
-                                    "USB permissions (the vendor's udev rules)")
-        device_id = dhd.open() if self.device_index is None else dhd.openID(self.device_index)
-        if device_id < 0:
-            raise DeviceUnavailable(f"the Force Dimension device did not open ({dhd.errorGetLastStr()}); "
-                                    "is another program using it?")
+        servo = NativeServo(find_sdk_library(self.sdk_library), self.device_index)
         try:
-            self._configure(dhd, device_id)
+            self.name = servo.name or "device"
+            if self._auto_profile:
+                self.profile = profile_for_device_type(servo.device_type, servo.name)
+            if self.profile.renders_torque and not servo.has_active_wrist:
+                raise InvalidConfiguration(f"profile {self.profile.name} renders torque but the {self.name} has no "
+                                           "active wrist; use a profile with max_torque=0 (e.g. omega.6)")
+            self._has_wrist = servo.has_wrist
+            config = ServoConfig(period=self.profile.dt, wrench_timeout=self.wrench_timeout,
+                                 max_force=self.profile.max_force, max_torque=self.profile.max_torque,
+                                 gravity=int(self.gravity_compensation),
+                                 watchdog=int(round(self.watchdog / WATCHDOG_STEP)),
+                                 auto_init=int(self.auto_init), realtime=int(self.want_realtime))
+            with self._write_lock:
+                self._held = np.zeros(6)
+            servo.start(config)
         except BaseException:
-            dhd.close(device_id)
+            servo.close()
             raise
-        self._dhd, self._id = dhd, device_id
-        self._failure = None
-        self._sample = None
-        self._held, self._held_stamp = (np.zeros(3), np.zeros(3)), -math.inf
-        try:  # the first sample exists once open() returns
-            if self.servo:
-                self._servo_tick()
-            else:
-                self._sample = self._read_device()
-        except DeviceLost as exc:
-            self.close()
-            raise DeviceUnavailable(f"the Force Dimension device opened but could not be read ({exc})") from exc
-        if self.servo:
-            self._stop.clear()
-            self._thread = threading.Thread(target=self._servo_run, name="hsc-forcedimension-servo", daemon=True)
-            self._thread.start()
-
-    def _configure(self, dhd: Any, device_id: int) -> None:
-        device_type = int(dhd.getSystemType(device_id))
-        self.name = dhd.getSystemName(device_id) or ""
-        if self._auto_profile:
-            self.profile = profile_for_device_type(device_type, self.name)
-        self._has_wrist = bool(dhd.hasWrist(device_id))
-        if self.profile.renders_torque and not dhd.hasActiveWrist(device_id):
-            raise InvalidConfiguration(f"profile {self.profile.name} renders torque but the {self.name or 'device'} "
-                                       "has no active wrist; use a profile with max_torque=0 (e.g. omega.6)")
-        if dhd.setGravityCompensation(self.gravity_compensation, device_id) < 0:
-            raise DeviceUnavailable(f"gravity compensation could not be set on the {self.name or 'device'} "
-                                    f"({dhd.errorGetLastStr()})")
-        if dhd.enableForce(True, device_id) < 0:
-            raise DeviceUnavailable(f"forces could not be enabled on the {self.name or 'device'} "
-                                    f"({dhd.errorGetLastStr()})")
-        if dhd.setForceAndTorque([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], device_id) < 0:
-            raise DeviceUnavailable(f"the {self.name or 'device'} refused a zero force ({dhd.errorGetLastStr()})")
+        self._servo = servo
+        self.realtime = servo.realtime
+        self._status = None
+        self._report_status(servo.read())
 
     def close(self) -> None:
-        """Stop the servo, send zero force, disable forces and close the device (best effort)."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=1.0)
-            self._thread = None
-        dhd, device_id = self._dhd, self._id
-        self._dhd, self._id = None, -1
-        if dhd is None:
-            return
-        for call in (lambda: dhd.setForceAndTorque([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], device_id),
-                     lambda: dhd.enableForce(False, device_id), lambda: dhd.close(device_id)):
-            with contextlib.suppress(Exception):  # the device may already be gone; keep closing
-                call()
+        """Stop the servo, send zero force, disable forces and close the device."""
+        servo, self._servo = self._servo, None
+        if servo is not None:
+            servo.close()
 
     def __enter__(self) -> ForceDimensionDevice:
         self.open()
@@ -282,41 +288,47 @@ class ForceDimensionDevice:
 
     # ------------------------------------------------------------------ HapticDevice
     def read(self) -> DeviceSample:
-        """The newest sample in M (servo: the last servo read; otherwise: a read now).
+        """The newest servo sample, in M.
 
         Raises:
             DeviceError: the device is not open.
-            DeviceLost: a read or write failed since open.
+            DeviceLost: the servo stopped (a read or write failed).
         """
-        self._require_open()
-        if not self.servo:
-            self._sample = self._read_device()
-        with self._lock:
-            failure, sample = self._failure, self._sample
-        if failure is not None:
-            raise DeviceLost(failure)
-        assert sample is not None  # open() took the first sample
-        return sample
+        raw = self._require_open().read()
+        self._last_stamp = raw.stamp
+        self._report_status(raw)
+        R = self.R_M_device
+        p_D = np.array(raw.p[:])
+        R_D = np.array(raw.R[:]).reshape(3, 3)
+        twist = np.concatenate([R @ np.array(raw.v[:]), R @ np.array(raw.w[:])])
+        buttons = int(raw.buttons)
+        if self.gripper_button is None:
+            gripper = False
+        elif self.gripper_toggle:
+            gripper = raw.presses[self.gripper_button] % 2 == 1
+        else:
+            gripper = bool((buttons >> self.gripper_button) & 1)
+        clutch = self.clutch_button is not None and bool((buttons >> self.clutch_button) & 1)
+        return DeviceSample(raw.stamp, twist, R @ p_D, R @ (R_D @ self.R_wrist_zero.T) @ R.T,
+                            clutch=clutch, gripper=gripper)
 
     def write_wrench(self, wrench: np.ndarray) -> None:
-        """Hold the wrench ``[f (N), tau (N m)]`` (6,) in M: saturated per axis at the profile, then
-        turned into D. The servo sends it every period; without the servo it is sent now.
+        """Hold the wrench ``[f (N), tau (N m)]`` (6,) in M, clamped at the device's rating
+        (:func:`hsc.devices.saturation.rated_wrench`) and turned into D; the servo sends it every
+        period until the next one (or zero after ``wrench_timeout``).
 
         Raises:
             InvalidConfiguration: not 6 finite numbers (nothing reaches the device).
-            DeviceError: the device is not open. DeviceLost: it stopped answering.
+            DeviceError: the device is not open. DeviceLost: the servo stopped.
         """
-        wrench_M = saturate_wrench(finite_vector(wrench, 6, "master wrench"), self.profile)
-        self._require_open()
+        wrench_M = rated_wrench(finite_vector(wrench, 6, "master wrench"), self.profile)
+        servo = self._require_open()
         R_T = self.R_M_device.T
-        held = (R_T @ wrench_M[:3], R_T @ wrench_M[3:])
-        with self._lock:
-            failure = self._failure
-            self._held, self._held_stamp = held, float(self._clock())
-        if failure is not None:
-            raise DeviceLost(failure)
-        if not self.servo:
-            self._send(*held)
+        held = np.concatenate([R_T @ wrench_M[:3], R_T @ wrench_M[3:]])
+        with self._write_lock:
+            self._held = held
+            servo.set_wrench(held, time.monotonic())
+        servo.read()  # raises DeviceLost once the servo stopped
 
     def set_axis_locks(self, mask: np.ndarray) -> None:
         """Accepted and stored, not rendered: this backend renders no lock springs (the controller's
@@ -328,110 +340,60 @@ class ForceDimensionDevice:
         self._locks = locks
 
     def sample_age(self, now: float) -> float:
-        sample = self._sample
-        return math.inf if sample is None else now - sample.stamp
+        servo = self._servo
+        if servo is None:
+            return math.inf
+        try:
+            return now - servo.read().stamp
+        except DeviceError:
+            return now - self._last_stamp
+
+    # ------------------------------------------------------------------ what the servo does
+    @property
+    def status(self) -> DeviceStatus | None:
+        """The device's force status at the last :meth:`read` (None before :meth:`open`)."""
+        return self._status
 
     @property
     def held_wrench_device(self) -> np.ndarray:
-        """The wrench the servo sends, (6,) [N, N m] in the device frame D."""
-        with self._lock:
-            force, torque = self._held
-        return np.concatenate([force, torque])
+        """The wrench held for the servo, (6,) [N, N m] in the device frame D."""
+        with self._write_lock:
+            return self._held.copy()
 
-    # ------------------------------------------------------------------ device access
-    def _require_open(self) -> None:
-        if self._dhd is None:
+    def servo_sample(self) -> ServoSample:
+        """The servo's raw newest sample (device frame, what it sent, its tick and overrun counts)."""
+        return self._require_open().read()
+
+    def _require_open(self) -> NativeServo:
+        if self._servo is None:
             raise DeviceError("the Force Dimension device is not open; call open() first")
+        return self._servo
 
-    def _lost(self, what: str) -> DeviceLost:
-        try:
-            detail = self._dhd.errorGetLastStr()
-        except Exception:
-            detail = "no error text"
-        name = f" {self.name}" if self.name else ""
-        return DeviceLost(f"the Force Dimension device{name} stopped answering: {what} failed ({detail})")
-
-    def _read_device(self) -> DeviceSample:
-        dhd, device_id = self._dhd, self._id
-        p_D = [0.0, 0.0, 0.0]
-        R_D = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
-        if self._has_wrist:
-            status = dhd.getPositionAndOrientationFrame(p_D, R_D, device_id)
-        else:
-            status = dhd.getPosition(p_D, device_id)
-        if status < 0:
-            raise self._lost("reading the position")
-        stamp = float(self._clock())
-        v_D = self._velocity(dhd.getLinearVelocity, "linear")
-        w_D = self._velocity(dhd.getAngularVelocityRad, "angular") if self._has_wrist else [0.0, 0.0, 0.0]
-        mask = int(dhd.getButtonMask(device_id))
-        R = self.R_M_device
-        p_M = R @ np.array(p_D, dtype=float)
-        R_M_handle = R @ (np.array(R_D, dtype=float) @ self.R_wrist_zero.T) @ R.T
-        twist = np.concatenate([R @ np.array(v_D, dtype=float), R @ np.array(w_D, dtype=float)])
-        if not (np.all(np.isfinite(p_M)) and np.all(np.isfinite(R_M_handle)) and np.all(np.isfinite(twist))):
-            raise self._lost("a finite reading")
-        return DeviceSample(stamp, twist, p_M, R_M_handle, clutch=self._pressed(mask, self.clutch_button),
-                            gripper=self._gripper(self._pressed(mask, self.gripper_button)))
-
-    def _velocity(self, get: Callable[..., int], what: str) -> list[float]:
-        """One velocity read; zero while the SDK's estimator has too few positions (its TIMEOUT)."""
-        out = [0.0, 0.0, 0.0]
-        if get(out, self._id) < 0:
-            if int(self._dhd.errorGetLast()) != _ERROR_TIMEOUT:
-                raise self._lost(f"reading the {what} velocity")
-            out = [0.0, 0.0, 0.0]
-        return out
-
-    @staticmethod
-    def _pressed(mask: int, index: int | None) -> bool:
-        return index is not None and bool((mask >> index) & 1)
-
-    def _gripper(self, pressed: bool) -> bool:
-        if not self.gripper_toggle:
-            return pressed
-        if pressed and not self._gripper_before:
-            self._gripper_closed = not self._gripper_closed
-        self._gripper_before = pressed
-        return self._gripper_closed
-
-    def _send(self, force_D: np.ndarray, torque_D: np.ndarray) -> None:
-        if self._dhd.setForceAndTorque([float(v) for v in force_D], [float(v) for v in torque_D], self._id) < 0:
-            raise self._lost("sending the force")
-
-    # ------------------------------------------------------------------ servo thread
-    def _servo_tick(self) -> None:
-        sample = self._read_device()
-        with self._lock:
-            self._sample = sample
-            fresh = sample.stamp - self._held_stamp <= self.wrench_timeout
-            force, torque = self._held if fresh else (np.zeros(3), np.zeros(3))
-        self._send(force, torque)
-
-    def _servo_run(self) -> None:
-        period = self.profile.dt
-        deadline = time.monotonic()
-        while not self._stop.is_set():
-            try:
-                self._servo_tick()
-            except Exception as exc:  # a lost device (or anything else): stop rendering, report at read()
-                message = str(exc) if isinstance(exc, DeviceLost) else (
-                    f"the Force Dimension servo failed: {type(exc).__name__}: {exc}")
-                with self._lock:
-                    self._failure = message
-                with contextlib.suppress(Exception):  # the device may be gone; nothing more to do
-                    self._dhd.setForceAndTorque([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], self._id)
-                return
-            deadline += period
-            delay = deadline - time.monotonic()
-            if delay > 0:
-                self._stop.wait(delay)
-            else:
-                self.overruns += 1
-                deadline = time.monotonic()  # no catch-up burst after a stall
+    def _report_status(self, raw: ServoSample) -> None:
+        status = DeviceStatus(bool(raw.forces_on), bool(raw.brake_on), int(raw.force_off_cause))
+        before, self._status = self._status, status
+        if before is None and status.rendering:
+            return
+        if before is None or before.rendering != status.rendering or (
+                not status.rendering and before != status):
+            self._on_status(status.line(self.name))
 
 
 def from_run(context: DeviceContext) -> ForceDimensionDevice:
-    """``hsc run --device forcedimension``: the first device, with the omega.6 profile (the device's own
-    limits, not the parameters' profile)."""
-    return ForceDimensionDevice()
+    """``hsc run --device forcedimension``: the keyword arguments of :class:`ForceDimensionDevice`
+    from ``--device-option KEY=VALUE`` and the ``[device]`` table of ``--ros2-config``
+    (``device_index``, ``gripper_button``, ``clutch_button``, ``R_M_device``, ``R_wrist_zero``,
+    ``profile``, ...). The profile defaults to the omega.6's (the device's own limits, not the
+    parameters' profile); "auto" is refused here, as the controller's limits are fixed before the
+    device opens."""
+    options = dict(context.options)
+    profile = options.pop("profile", "omega.6")
+    if isinstance(profile, str) and profile.strip().lower() == "auto":
+        raise InvalidParameter("--device forcedimension: profile auto is not available in hsc run (the cue's limits "
+                               "are set before the device opens); give its profile: omega.6, sigma.7 or lambda.7")
+    if not isinstance(profile, str):
+        raise InvalidParameter(f"--device forcedimension: profile must be a name ({', '.join(DEVICE_PROFILES)}), "
+                               f"got {profile!r}")
+    if "on_status" in options:
+        raise InvalidParameter("--device forcedimension: on_status is not an option of hsc run")
+    return keyword_options(ForceDimensionDevice, "device", options, profile=device_profile(profile))

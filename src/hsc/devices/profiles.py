@@ -8,6 +8,7 @@ says nothing about how a device moves (the simulated handle of eq 2 is
 
 from __future__ import annotations
 
+import math
 import types
 from dataclasses import dataclass
 
@@ -38,6 +39,9 @@ class DeviceProfile:
     rotation_wall_stiffness: float = 5.0  # [N m/rad]
     rotation_wall_damping: float = 0.05  # [N m s/rad]
     rate_hz: float = 1000.0  # [Hz] device servo loop
+    # the rotation vector [rad] of the wrist frame the device reports with its handle at rest (in the
+    # device's own frame): the default R_wrist_zero of a backend that reads a wrist
+    wrist_rest: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         owner = "DeviceProfile"
@@ -54,6 +58,11 @@ class DeviceProfile:
         require_positive(owner, "rotation_wall_stiffness", self.rotation_wall_stiffness)
         require_nonnegative(owner, "rotation_wall_damping", self.rotation_wall_damping)
         require_positive(owner, "rate_hz", self.rate_hz)
+        rest = tuple(self.wrist_rest)
+        if len(rest) != 3 or not all(isinstance(x, int | float) and math.isfinite(x) for x in rest) \
+                or math.hypot(*rest) >= math.pi:
+            raise InvalidParameter(f"{owner}.wrist_rest must be a rotation vector of 3 finite numbers [rad] with a "
+                                   f"norm below pi, got {self.wrist_rest!r}")
 
     @property
     def renders_torque(self) -> bool:
@@ -67,10 +76,13 @@ class DeviceProfile:
 
 # Force Dimension / 3D Systems rows: the rendering limits declared in CHAI3D's device classes
 # (max force, max torque, stiffness, damping, workspace radius), not manufacturer datasheets.
+# The omega.6 reports its wrist in an internal frame turned pi/4 about the device's y axis (the
+# forcedimension-core bindings' documentation of the orientation getters); the sign of that turn
+# was not checked on a device (docs/devices.md).
 DEVICE_PROFILES: types.MappingProxyType[str, DeviceProfile] = types.MappingProxyType({
     "virtuose6d-desktop": DeviceProfile(),
     "omega.6": DeviceProfile("omega.6", 12.0, 0.0, 0.075, wall_stiffness=5000.0,
-                             wall_damping=30.0),
+                             wall_damping=30.0, wrist_rest=(0.0, math.pi / 4, 0.0)),
     "sigma.7": DeviceProfile("sigma.7", 12.0, 0.2, 0.075, wall_stiffness=4000.0,
                              wall_damping=30.0),
     "lambda.7": DeviceProfile("lambda.7", 12.0, 0.2, 0.1125, wall_stiffness=8000.0,

@@ -6,6 +6,13 @@ torque, ``max_torque = 0``, renders none). Clamping per axis (not by norm) is wh
 own servo loops do. The controller clamps its cue at :func:`wrench_caps`; every backend clamps what
 it is asked to render with :func:`saturate_wrench` or, on its per-tick write path,
 :func:`clipped_wrench`.
+
+A per-axis cap lets the force's norm reach sqrt(3) x max_force (20.8 N for a 12 N device). A
+device rated for ``max_force`` in any direction (the Force Dimension devices) also has
+:func:`rated_wrench`: the per-axis clamp, then the force scaled down (direction kept) to a norm of
+at most ``max_force`` and the torque to at most ``max_torque``. The Force Dimension backend applies
+it to what it is asked to render, i.e. after the energy tank, and its native servo applies the
+same total caps again before every send.
 """
 
 from __future__ import annotations
@@ -16,7 +23,7 @@ from hsc.devices.profiles import DeviceProfile
 from hsc.errors import InvalidConfiguration
 from hsc.validation import finite_vector
 
-__all__ = ["clipped_wrench", "saturate_wrench", "wrench_caps"]
+__all__ = ["clipped_wrench", "rated_wrench", "saturate_wrench", "wrench_caps"]
 
 
 def wrench_caps(profile: DeviceProfile) -> np.ndarray:
@@ -46,3 +53,16 @@ def clipped_wrench(wrench: object, max_force: float, max_torque: float, what: st
     f = finite_vector(wrench, 6, what).tolist()
     return np.array([min(max(x, -max_force), max_force) for x in f[:3]]
                     + [min(max(x, -max_torque), max_torque) for x in f[3:]])
+
+
+def rated_wrench(wrench: object, profile: DeviceProfile, what: str = "master wrench") -> np.ndarray:
+    """A finite (6,) wrench [N, N m] within a device's rating: clamped per axis (:func:`clipped_wrench`),
+    then the force scaled (direction kept) to a norm of at most ``max_force`` and the torque to at
+    most ``max_torque`` (a device without torque renders none). InvalidConfiguration for NaN, inf or a
+    wrong shape."""
+    w = clipped_wrench(wrench, profile.max_force, profile.max_torque, what)
+    for part, cap in ((w[:3], profile.max_force), (w[3:], profile.max_torque)):
+        norm = float(np.sqrt(part @ part))
+        if norm > cap:
+            part *= cap / norm  # a view: scales w in place
+    return w
