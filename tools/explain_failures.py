@@ -52,6 +52,12 @@ def main(argv: list[str]) -> int:
         if code != 0:
             print(f"explain_failures: the study in {args.folder} did not finish (exit {code})", file=sys.stderr)
             return 1
+    missing = [series for _, _, series, _, _ in _trials(args.folder) if not (args.folder / "trials" / series).exists()]
+    if missing:
+        print(f"explain_failures: {args.folder} has no trial series for {len(missing)} trials (e.g. "
+              f"trials/{missing[0]}; a stored study keeps its database only): run the study again into a new folder",
+              file=sys.stderr)
+        return 2
     arm = paper_system(STUDY_PARAMS).arm_a
     names = arm.joint_names
     rows, holds = [], []

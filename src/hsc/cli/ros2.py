@@ -31,6 +31,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--params", metavar="SET|FILE", help=PARAMS_HELP)
     run.add_argument("--ros2-config", help="TOML of backend options: [arm_a], [arm_b], [device], [objects] "
                      "(topics, joint names, buttons; docs/ros2.md)")
+    run.add_argument("--device-option", action="append", default=[], metavar="KEY=VALUE",
+                     help="an option of the --device backend, as a key of --ros2-config [device] (which it "
+                     "overrides); VALUE is TOML or text: device_index=0, clutch_button=1, profile=sigma.7, "
+                     "R_M_device=[[1,0,0],[0,1,0],[0,0,1]] (repeatable; docs/devices.md)")
     run.add_argument("--vision", choices=("truth", "tag", "blob", "tag+a"), default="truth",
                      help="B's target: a point (truth, default: /hsc/target_b or the plant) or B's camera with the "
                      "AprilTag or colour-blob detector (tag, blob; ROS 2: /arm_b/camera/image_raw + camera_info); "

@@ -31,6 +31,7 @@ from typing import Any
 from hsc.devices import backends
 from hsc.devices.backends import DeviceContext, build_backend
 from hsc.devices.backends import keyword_options as _backend  # the backends' --ros2-config tables
+from hsc.devices.options import device_options
 from hsc.errors import HscError, InvalidParameter
 
 __all__ = ["ROBOTS", "camera_objects", "device_names", "run"]
@@ -94,6 +95,7 @@ def _run(args: Any) -> int:
     if args.duration is not None and not args.duration > 0:
         raise InvalidParameter(f"--duration must be > 0 [s], got {args.duration!r}")
     ros_options = load_ros2_config(args.ros2_config)
+    device_opts = {**ros_options.get("device", {}), **device_options(getattr(args, "device_option", None), args.device)}
     params, param_set = resolve_params(args.params)
     system = paper_system(params, layout=args.layout)
     rates = SimRates(control_hz=args.control_hz)
@@ -113,8 +115,7 @@ def _run(args: Any) -> int:
             node = RosNode("hsc")
             stack.callback(node.shutdown)
         if backend is not None:  # built now (its profile sets the cue's limits), opened with the others
-            device = build_backend(args.device, DeviceContext(profile, ros_options.get("device", {}),
-                                                              args.connect_timeout, node))
+            device = build_backend(args.device, DeviceContext(profile, device_opts, args.connect_timeout, node))
             profile = device.profile
         controller = SharedController(system, cond, device=profile, control_period=config.period)
         if args.robot == "sim":
