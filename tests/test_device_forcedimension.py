@@ -607,3 +607,26 @@ def test_the_real_bindings_load_the_standin(sdk_folder):
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == ["1", "0", "omega.6", "True"]
+
+
+# ---------------------------------------------------------------- hsc run with the stand-in
+def test_hsc_run_serves_the_standin_through_the_native_servo(sdk_folder, tmp_path):
+    """``hsc run --robot sim --device forcedimension`` for 2 s: every force the stand-in received is
+    finite and within the omega.6's 12 N; the options reach the backend from the command line and
+    from --ros2-config [device] (a bad one is one line and exit 2)."""
+    log = tmp_path / "forces.bin"
+    config = tmp_path / "devices.toml"
+    config.write_text(f'[device]\nsdk_library = "{sdk_folder[1]}"\nclutch_button = 1\n')
+    env = {**os.environ, "HSC_STANDIN_FD_LOG": str(log)}
+    command = [sys.executable, "-m", "hsc.cli", "run", "--robot", "sim", "--device", "forcedimension",
+               "--condition", "SHR", "--ros2-config", str(config)]
+    result = subprocess.run([*command, "--duration", "2", "--device-option", "gripper_button=0"],
+                            capture_output=True, text=True, env=env, timeout=300)
+    assert result.returncode == 0, result.stderr
+    records = np.fromfile(log).reshape(-1, 7)
+    assert len(records) > 1000  # served at about 1 kHz for 2 s
+    assert np.all(np.isfinite(records)) and np.all(np.linalg.norm(records[:, 1:4], axis=1) <= 12.0 + 1e-9)
+    bad = subprocess.run([*command, "--duration", "1", "--device-option", "clutch_button=1",
+                          "--device-option", "profile=auto"], capture_output=True, text=True, env=env, timeout=300)
+    assert bad.returncode == 2 and "profile auto" in bad.stderr and "Traceback" not in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
