@@ -3,7 +3,12 @@
 It has what hsc's SpaceMouse backend uses: ``open`` with the real function's parameter names, order
 and defaults, ``AxisConvention`` with the real member names, and a device whose ``read()`` returns a
 state with the real ``SpaceMouseState`` fields (a test compares these with the installed package's
-source). The test scripts the device's state in the HID convention the backend asks for.
+source). The test scripts the device's state in the HID convention the backend asks for, and the
+HID reports: as the real package, each ``read()`` processes at most one pending report and stamps
+``state.t`` with its arrival; with no report pending it returns the state unchanged. ``streaming``
+(on by default) makes every read find a new report of the current state, as a cap that keeps
+sending; ``queue`` adds reports; ``unplug`` removes the device under the HID handle, which the
+package's ``connected`` does not see.
 :func:`install` puts it into ``sys.modules`` as ``pyspacemouse``.
 """
 
@@ -13,6 +18,7 @@ import enum
 import importlib.machinery
 import sys
 import threading
+import time
 import types
 from dataclasses import dataclass, field
 from typing import Any
@@ -38,28 +44,71 @@ class SpaceMouseState:
     buttons: list[int] = field(default_factory=list)
 
 
+class StandInHIDDevice:
+    """easyhid's HIDDevice under the package's device: ``is_connected`` is False once unplugged."""
+
+    def __init__(self) -> None:
+        self.plugged = True
+
+    def is_connected(self) -> bool:
+        return self.plugged
+
+
 class StandInSpaceMouse:
-    """A scripted SpaceMouse: ``state`` is what ``read()`` returns (HID axes)."""
+    """A scripted SpaceMouse: ``state`` is what the next report carries (HID axes)."""
 
     def __init__(self, buttons: int = 2) -> None:
         self.name = "SpaceMouse Compact"
         self.state = SpaceMouseState(buttons=[0] * buttons)
         self.fail = False
+        self.streaming = True
+        self.stream_period = 0.002  # [s] a streaming cap sends a report at most this often
+        self._last_stream = -1.0
         self.reads = 0
         self.closed = False
+        self._device = StandInHIDDevice()  # the real device's slot holding its HID handle
+        self._pending: list[dict[str, Any]] = []
+        self._seen = SpaceMouseState(buttons=[0] * buttons)  # the package's state: the reports processed
         self._lock = threading.Lock()
 
     @property
-    def connected(self) -> bool:
+    def connected(self) -> bool:  # as the real package: True while it holds a handle, unplugged or not
         return not self.closed
+
+    @property
+    def pending(self) -> int:
+        with self._lock:
+            return len(self._pending)
+
+    def queue(self, count: int = 1, **fields: Any) -> None:
+        """``count`` reports carrying the current state with ``fields`` changed."""
+        with self._lock:
+            self._pending += [dict(fields) for _ in range(count)]
+
+    def unplug(self) -> None:
+        self._device.plugged = False
 
     def read(self) -> SpaceMouseState:
         with self._lock:
             self.reads += 1
-        if self.fail:
-            raise OSError("read error")  # what the HID layer raises for an unplugged device
-        return SpaceMouseState(self.state.t, self.state.x, self.state.y, self.state.z, self.state.roll,
-                               self.state.pitch, self.state.yaw, list(self.state.buttons))
+            if self.fail:
+                raise OSError("read error")  # what the HID layer raises for a failed read
+            report = None
+            if self._device.plugged:
+                if self._pending:
+                    report = self._pending.pop(0)
+                elif self.streaming and time.perf_counter() - self._last_stream >= self.stream_period:
+                    report = {}
+                    self._last_stream = time.perf_counter()
+            if report is not None:
+                for name, value in report.items():
+                    setattr(self.state, name, value)
+                s = self.state
+                self._seen = SpaceMouseState(time.perf_counter(), s.x, s.y, s.z, s.roll, s.pitch, s.yaw,
+                                             list(s.buttons))
+            seen = self._seen
+            return SpaceMouseState(seen.t, seen.x, seen.y, seen.z, seen.roll, seen.pitch, seen.yaw,
+                                   list(seen.buttons))
 
     def close(self) -> None:
         self.closed = True

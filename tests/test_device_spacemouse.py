@@ -18,7 +18,7 @@ import standin_pyspacemouse as standin
 import hsc.devices.spacemouse as backend
 from hsc.devices.base import HapticDevice
 from hsc.devices.spacemouse import SpaceMouseDevice, axes_to_twist, normalised_axes
-from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration
+from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
 
 
 @pytest.fixture
@@ -39,9 +39,9 @@ def wait_for(condition, timeout=2.0):
 
 
 def settled(device: SpaceMouseDevice, mouse: standin.StandInSpaceMouse):
-    """A sample taken after the test changed the scripted state."""
-    reads = mouse.reads
-    assert wait_for(lambda: mouse.reads >= reads + 2)
+    """A sample of a report that arrived after the test changed the scripted state."""
+    changed = time.monotonic()
+    assert wait_for(lambda: (device.read().header_stamp or -1.0) > changed)
     return device.read()
 
 
@@ -176,6 +176,80 @@ def test_disconnected_device_is_lost(package):
             device.read()
 
 
+def test_every_pending_report_is_drained_at_each_poll(package):
+    """50 reports wait when the device opens: the first poll processes them all (pyspacemouse reads
+    one per call), so the sample is the newest report's and no backlog is left."""
+    mouse = package.device
+    mouse.streaming = False
+    mouse.queue(49, y=-0.5)
+    mouse.queue(1, y=-1.0)  # the newest: full deflection away from the operator
+    with SpaceMouseDevice(dead_band=0.0, poll_hz=0.5) as device:  # the next poll is 2 s away
+        assert mouse.pending == 0
+        assert device.read().twist[0] == pytest.approx(device.max_linear_rate)
+
+
+def test_no_report_within_the_timeout_is_a_zero_twist(package):
+    """A wireless cap out of range: the reports stop, the last deflection must not stay."""
+    mouse = package.device
+    mouse.state.y = -1.0
+    with SpaceMouseDevice(report_timeout=0.05) as device:
+        assert wait_for(lambda: device.read().twist[0] > 0)
+        last_report = device.read().header_stamp
+        mouse.streaming = False  # no more reports; the state keeps its deflection
+        time.sleep(0.02)
+        assert wait_for(lambda: device.read().twist[0] == 0.0, 1.0)
+        sample = device.read()
+        assert np.all(sample.twist == 0.0) and device.sample_age(time.monotonic()) < 0.1  # still answering
+        assert sample.header_stamp - last_report < 0.05  # the last report's arrival, not the poll's
+        mouse.queue(1, y=-1.0)  # in range again
+        assert wait_for(lambda: device.read().twist[0] > 0)
+
+
+def test_unplug_is_detected_though_connected_stays_true(package):
+    mouse = package.device
+    with SpaceMouseDevice(unplug_check_hz=20.0) as device:
+        mouse.unplug()  # reads return the old state, without an error; connected stays True
+        assert mouse.connected
+        assert wait_for(lambda: device._failure is not None, 1.0)
+        with pytest.raises(DeviceLost, match="unplugged") as info:
+            device.read()
+        assert "\n" not in str(info.value)
+
+
+def test_on_poll_gets_every_reading_in_master_axes_and_the_loss(package):
+    mouse = package.device
+    mouse.state.y, mouse.state.buttons = -0.6, [1, 0]
+    readings = []
+    with SpaceMouseDevice(on_poll=readings.append, gripper_button=None, clutch_button=None):
+        assert wait_for(lambda: len(readings) > 5 and readings[-1].fresh)
+        reading = readings[-1]
+        np.testing.assert_allclose(reading.axes, [0.6, 0, 0, 0, 0, 0], atol=1e-12)  # HID -y -> M +x
+        assert reading.buttons == (True, False) and reading.failure is None
+        mouse.fail = True
+        assert wait_for(lambda: readings[-1].failure is not None)
+    assert "stopped answering" in readings[-1].failure
+    with pytest.raises(InvalidParameter, match="on_poll"):
+        SpaceMouseDevice(on_poll="x")
+
+
+def test_from_run_takes_the_device_options(package):
+    from hsc.devices.backends import DeviceContext, build_backend
+    from hsc.devices.profiles import DEVICE_PROFILES
+
+    def built(**options):
+        return build_backend("spacemouse", DeviceContext(DEVICE_PROFILES["omega.6"], options, 1.0))
+
+    device = built(max_linear_rate=0.2, clutch_button=None, gripper_button=1, report_timeout=0.5, device_index=1,
+                   profile="touch")
+    assert (device.max_linear_rate, device.clutch_button, device.gripper_button) == (0.2, None, 1)
+    assert device.report_timeout == 0.5 and device.device_index == 1 and device.profile.name == "touch"
+    for options, match in (({"colour": 1}, "unknown key"), ({"on_poll": 1}, "on_poll"),
+                           ({"report_timeout": 0}, "report_timeout")):
+        with pytest.raises(InvalidParameter, match=match) as info:
+            built(**options)
+        assert "\n" not in str(info.value)
+
+
 # ---------------------------------------------------------------- missing pieces: one clear line
 def _one_line(info) -> str:
     message = str(info.value)
@@ -274,3 +348,16 @@ def test_standin_matches_the_real_package(monkeypatch):
                         if isinstance(n, ast.ClassDef) and n.name == "SpaceMouseDevice")
     methods = {n.name for n in device_class.body if isinstance(n, ast.FunctionDef)}
     assert {"read", "close", "connected", "name"} <= methods
+    slots = next(n for n in device_class.body if isinstance(n, ast.Assign) and n.targets[0].id == "__slots__")
+    assert "_device" in ast.literal_eval(slots.value)  # where the unplug check finds the HID handle
+    read = next(n for n in device_class.body if isinstance(n, ast.FunctionDef) and n.name == "read")
+    assert ast.unparse(read).count("self._device.read(") == 1  # one report per read(): hence the drain
+    process = next(n for n in device_class.body if isinstance(n, ast.FunctionDef) and n.name == "_process")
+    assert "self._state.t = high_acc_clock()" in ast.unparse(process)  # a report's arrival is a new t
+    try:
+        easyhid = importlib.util.find_spec("easyhid")
+    except (ImportError, ValueError):
+        easyhid = None
+    if easyhid is not None and easyhid.origin:
+        source = Path(easyhid.origin).with_name("easyhid.py").read_text()
+        assert "def is_connected(self)" in source

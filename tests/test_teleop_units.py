@@ -384,44 +384,6 @@ def test_spacemouse_mapping_and_graceful_absence(paper, monkeypatch):
     assert not ok and "haptic-shared-control[spacemouse]" in message and s.holder is None
 
 
-class _FakeSpaceMouse:
-    """Stands in for a pyspacemouse device: pushed 60 % along +x, left button pressed."""
-
-    name = "fake"
-    connected = True
-
-    def read(self):
-        import types
-
-        return types.SimpleNamespace(x=0.6, y=0.0, z=0.0, roll=0.0, pitch=0.0, yaw=0.0, buttons=[1, 0])
-
-    def close(self):
-        self.connected = False
-
-
-def test_spacemouse_drives_the_handle_and_a_failed_open_is_reported(paper, monkeypatch):
-    import time
-    import types
-
-    def no_device():
-        raise RuntimeError("No connected or supported devices found.")
-
-    monkeypatch.setitem(sys.modules, "pyspacemouse", types.SimpleNamespace(open=no_device))
-    s = _session(paper)
-    ok, message = SpaceMouseInput(s).open()
-    assert not ok and "No connected" in message and s.holder is None
-    monkeypatch.setitem(sys.modules, "pyspacemouse", types.SimpleNamespace(open=_FakeSpaceMouse))
-    mouse = SpaceMouseInput(s)
-    ok, message = mouse.open()
-    assert ok and s.holder == "spacemouse"
-    for _ in range(30):
-        time.sleep(0.01)
-        snap = s.tick()
-    mouse.close()
-    assert snap.live and snap.u_m[0] > 0 and snap.gripper_closed
-    assert s.holder is None and not s.tick().live
-
-
 def test_config_validation():
     with pytest.raises(InvalidParameter):
         TeleopConfig(condition="nope")

@@ -24,11 +24,25 @@ Buttons (a documented choice): button 0 (left) toggles "close the gripper" on ea
 (right), where there is one, is a clutch held down (the cap can be touched without moving the arm).
 Both indices are parameters (None disables).
 
-A thread polls the device (non-blocking reads, ``poll_hz``, 500 Hz by default) and stamps each
-successful read with ``time.monotonic()``: HID sends nothing while the cap rests, so the stamp
-measures that the device still answers, and :meth:`SpaceMouseDevice.read` never blocks. A failed read
-(the device unplugged) makes the next :meth:`~SpaceMouseDevice.read` raise
-:class:`hsc.errors.DeviceLost`.
+A thread polls the device (``poll_hz``, 500 Hz by default) and, at each poll, **drains every
+pending HID report** (pyspacemouse processes one report per ``read()``; a report's arrival shows
+as a new ``state.t``), so no backlog builds. The twist is the last report's deflection **only while
+reports arrive**: when none arrived for ``report_timeout`` (a wireless cap out of range, a stalled
+HID layer) the twist reads zero, whatever the last deflection was. A cap at rest sends nothing and
+reads zero either way; the assumption that a deflected cap keeps sending reports (at its own rate,
+about every 8-16 ms) was not checked on a device. Each sample is stamped with ``time.monotonic()``
+at the poll (the device still answers, so :meth:`SpaceMouseDevice.read` never blocks) and carries
+the last report's arrival as ``header_stamp``.
+
+**The unplug.** pyspacemouse's ``connected`` stays True when the device is unplugged and its reads
+may keep returning the old state; so besides a read that raises, the reader asks the HID handle
+underneath (easyhid's ``is_connected``, a zero-length read) every ``1 / unplug_check_hz``. Either
+makes the next :meth:`~SpaceMouseDevice.read` raise :class:`hsc.errors.DeviceLost`.
+
+**One driver.** ``hsc run --device spacemouse`` reads it as a :class:`~hsc.devices.base.HapticDevice`;
+``hsc teleop`` (:mod:`hsc.teleop.spacemouse`) opens the same class with ``on_poll``, a callable the
+reader thread calls with every :class:`SpaceMouseReading` (deflections in M, buttons, whether
+reports arrive, the failure when lost).
 """
 
 from __future__ import annotations
@@ -47,13 +61,14 @@ from typing import Any
 
 import numpy as np
 
-from hsc.devices.backends import DeviceContext
+from hsc.devices.backends import DeviceContext, keyword_options
 from hsc.devices.base import DeviceSample
 from hsc.devices.profiles import DEFAULT_DEVICE, DeviceProfile, device_profile
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
 from hsc.validation import finite_vector, require_positive, require_range
 
-__all__ = ["R_M_HID", "SpaceMouseDevice", "axes_to_twist", "hid_axes_to_master", "normalised_axes"]
+__all__ = ["R_M_HID", "SpaceMouseDevice", "SpaceMouseReading", "axes_to_twist", "from_run", "hid_axes_to_master",
+           "normalised_axes"]
 
 # HID axes (x right, y toward the operator, z down) -> M (x away from the operator, y left, z up).
 R_M_HID = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -97,6 +112,20 @@ def _hidapi_hint() -> str:
     return "install the system hidapi library (Debian/Ubuntu: apt-get install libhidapi-hidraw0)"
 
 
+@dataclasses.dataclass(frozen=True)
+class SpaceMouseReading:
+    """One poll of the SpaceMouse, as ``on_poll`` receives it (from the reader thread)."""
+
+    stamp: float  # [s] time.monotonic() of the poll
+    axes: np.ndarray  # (6,) deflections in [-1, 1] in M (zero while no report arrives)
+    buttons: tuple[bool, ...]  # pressed, by index
+    fresh: bool  # a report arrived within report_timeout
+    failure: str | None = None  # the device is lost (the last call)
+
+
+_MAX_DRAIN = 256  # reports processed at most in one poll
+
+
 def _button_index(value: int | None, what: str) -> int | None:
     if value is None:
         return None
@@ -122,6 +151,9 @@ class SpaceMouseDevice:
         device: pyspacemouse device name to open (None: the first supported one); device_index: which
             of several of that kind.
         poll_hz: [Hz] polling rate of the reader thread.
+        report_timeout: [s] no HID report for this long reads as a zero twist.
+        unplug_check_hz: [Hz] how often the HID handle is asked whether the device is still there.
+        on_poll: called from the reader thread with each :class:`SpaceMouseReading`.
         profile: the hsc profile reported to the loop (its force limits are unused: no force output).
         clock: the loop clock (``time.monotonic``) used to stamp samples.
     """
@@ -130,13 +162,19 @@ class SpaceMouseDevice:
 
     def __init__(self, max_linear_rate: float = 0.10, max_angular_rate: float = 0.6, dead_band: float = 0.08, *,
                  gripper_button: int | None = 0, clutch_button: int | None = 1, device: str | None = None,
-                 device_index: int = 0, poll_hz: float = 500.0, profile: DeviceProfile | str = DEFAULT_DEVICE,
+                 device_index: int = 0, poll_hz: float = 500.0, report_timeout: float = 0.2,
+                 unplug_check_hz: float = 5.0, profile: DeviceProfile | str = DEFAULT_DEVICE,
+                 on_poll: Callable[[SpaceMouseReading], None] | None = None,
                  clock: Callable[[], float] = time.monotonic) -> None:
         owner = "SpaceMouseDevice"
         require_positive(owner, "max_linear_rate", max_linear_rate)
         require_positive(owner, "max_angular_rate", max_angular_rate)
         require_range(owner, "dead_band", dead_band, 0.0, 0.5)
         require_positive(owner, "poll_hz", poll_hz)
+        require_positive(owner, "report_timeout", report_timeout)
+        require_positive(owner, "unplug_check_hz", unplug_check_hz)
+        if on_poll is not None and not callable(on_poll):
+            raise InvalidParameter(f"{owner}.on_poll must be callable, got {on_poll!r}")
         self.max_linear_rate = float(max_linear_rate)
         self.max_angular_rate = float(max_angular_rate)
         self.dead_band = float(dead_band)
@@ -148,6 +186,14 @@ class SpaceMouseDevice:
             raise InvalidParameter(f"{owner}.device_index must be an int >= 0, got {device_index!r}")
         self.device_name, self.device_index = device, device_index
         self.poll_period = 1.0 / float(poll_hz)
+        self.report_timeout = float(report_timeout)
+        self.unplug_period = 1.0 / float(unplug_check_hz)
+        self._on_poll = on_poll
+        self._last_t: object = None  # pyspacemouse's state.t of the last report processed
+        self._last_report = -math.inf  # [s] when the last report arrived
+        self._axes_M = np.zeros(6)
+        self._buttons: tuple[bool, ...] = ()
+        self._next_unplug_check = -math.inf
         self.profile: DeviceProfile = profile if isinstance(profile, DeviceProfile) else device_profile(profile)
         self._clock = clock
         self.name = ""
@@ -202,6 +248,8 @@ class SpaceMouseDevice:
         self.name = str(getattr(mouse, "name", "") or "")
         self._failure = None
         self._gripper_closed = self._gripper_before = False
+        self._last_t, self._last_report, self._next_unplug_check = None, -math.inf, -math.inf
+        self._axes_M, self._buttons = np.zeros(6), ()
         try:
             self._poll()  # the first sample exists once open() returns
         except DeviceLost as exc:
@@ -268,42 +316,84 @@ class SpaceMouseDevice:
     # ------------------------------------------------------------------ reader
     def _poll(self) -> None:
         mouse = self._mouse
+        now = float(self._clock())
         try:
-            state = mouse.read()
+            arrived = self._drain(mouse)
             connected = bool(getattr(mouse, "connected", True))
+            if connected and now >= self._next_unplug_check:
+                self._next_unplug_check = now + self.unplug_period
+                connected = _hid_connected(mouse)
         except Exception as exc:
             raise DeviceLost(f"the SpaceMouse stopped answering ({_first_line(exc)})") from exc
         if not connected:
-            raise DeviceLost("the SpaceMouse was disconnected")
+            raise DeviceLost("the SpaceMouse was disconnected (unplugged)")
         stamp = float(self._clock())
-        axes_M = hid_axes_to_master(normalised_axes(state.x, state.y, state.z, state.roll, state.pitch, state.yaw))
+        if arrived:
+            self._last_report = stamp
+        fresh = stamp - self._last_report <= self.report_timeout
+        axes_M = self._axes_M if fresh else np.zeros(6)
         twist = axes_to_twist(axes_M, self.max_linear_rate, self.max_angular_rate, self.dead_band)
-        buttons = list(getattr(state, "buttons", ()) or ())
-        pressed = [bool(b) for b in buttons]
+        pressed = self._buttons
         clutch = self.clutch_button is not None and self.clutch_button < len(pressed) and pressed[self.clutch_button]
         grip = self.gripper_button is not None and self.gripper_button < len(pressed) and pressed[self.gripper_button]
         if grip and not self._gripper_before:
             self._gripper_closed = not self._gripper_closed
         self._gripper_before = grip
-        sample = DeviceSample(stamp, twist, clutch=bool(clutch), gripper=self._gripper_closed)
+        sample = DeviceSample(stamp, twist, clutch=bool(clutch), gripper=self._gripper_closed,
+                              header_stamp=self._last_report if math.isfinite(self._last_report) else None)
         with self._lock:
             self._sample = sample
+        if self._on_poll is not None:
+            self._on_poll(SpaceMouseReading(stamp, axes_M.copy(), pressed, fresh))
+
+    def _drain(self, mouse: Any) -> bool:
+        """Process every pending report (each ``read()`` takes at most one); whether one arrived.
+        The last report's deflection (M) and buttons are kept."""
+        arrived = False
+        for _ in range(_MAX_DRAIN):
+            state = mouse.read()
+            t = getattr(state, "t", None)
+            if not isinstance(t, int | float) or t < 0 or t == self._last_t:  # t < 0: no report yet
+                break
+            self._last_t, arrived = t, True
+            self._axes_M = hid_axes_to_master(normalised_axes(state.x, state.y, state.z, state.roll, state.pitch,
+                                                              state.yaw))
+            self._buttons = tuple(bool(b) for b in (getattr(state, "buttons", ()) or ()))
+        return arrived
 
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
                 self._poll()
-            except DeviceLost as exc:
+            except Exception as exc:  # lost, or a malformed state (reported as a lost device)
+                message = (str(exc) if isinstance(exc, DeviceLost)
+                           else f"the SpaceMouse reader failed ({_first_line(exc)})")
                 with self._lock:
-                    self._failure = str(exc)
-                return
-            except Exception as exc:  # a malformed state: report it, as a lost device
-                with self._lock:
-                    self._failure = f"the SpaceMouse reader failed ({_first_line(exc)})"
+                    self._failure = message
+                if self._on_poll is not None:
+                    with contextlib.suppress(Exception):  # the listener's own trouble must not hide the loss
+                        self._on_poll(SpaceMouseReading(float(self._clock()), np.zeros(6), (), False, message))
                 return
             self._stop.wait(self.poll_period)
 
 
+def _hid_connected(mouse: Any) -> bool:
+    """Whether the HID handle under a pyspacemouse device still reaches it (easyhid's
+    ``is_connected``: a zero-length read that fails once the device is gone); True when the
+    handle does not say."""
+    handle = getattr(mouse, "_device", None)
+    check = getattr(handle, "is_connected", None)
+    return True if check is None else bool(check())
+
+
 def from_run(context: DeviceContext) -> SpaceMouseDevice:
-    """``hsc run --device spacemouse``: the first SpaceMouse with the default rates (it renders no force)."""
-    return SpaceMouseDevice()
+    """``hsc run --device spacemouse``: a SpaceMouse with the keyword options of :class:`SpaceMouseDevice`
+    from ``--device-option`` and ``--ros2-config [device]`` (rates, dead band, buttons, device,
+    report_timeout, ...); it renders no force."""
+    options = dict(context.options)
+    if "on_poll" in options:
+        raise InvalidParameter("--device spacemouse: on_poll is not an option of hsc run")
+    if "profile" in options:
+        options["profile"] = device_profile(str(options["profile"]))
+    return keyword_options(SpaceMouseDevice, "device", {k: v for k, v in options.items() if k != "profile"},
+                           **({"profile": options["profile"]} if "profile" in options else {}))
