@@ -46,6 +46,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                      help="render the cue without the energy tank (default: a real device's cue passes through "
                      "the tank at the control rate, docs/passivity.md; the simulated participant's device has its own)")
     run.add_argument("--control-hz", type=float, default=100.0, help="control rate [Hz] (default 100)")
+    run.add_argument("--command-out", choices=("velocity", "trajectory"), default="velocity",
+                     help="with --robot ros2: what the arms are sent: joint velocities to a forward velocity "
+                     "controller (default; the arm keeps the last one if hsc dies) or short trajectories ending at "
+                     "rest to a joint_trajectory_controller (the arm stops by itself within the horizon; "
+                     "docs/ros2.md); [arm_a]/[arm_b] command_out in --ros2-config wins")
+    run.add_argument("--trajectory-horizon", type=float, default=0.1,
+                     help="with --command-out trajectory: the last point's time ahead [s], at most 0.2 (default 0.1)")
     run.add_argument("--device-timeout", type=float, default=0.05,
                      help="device samples older than this [s] zero the twist, the cue and arm A (default 0.05)")
     run.add_argument("--robot-timeout", type=float, default=0.05,

@@ -36,6 +36,7 @@ from hsc.control.limits import (
     POSITION_BRAKED,
     SPEED_SCALED,
     JointRateLimiter,
+    arm_rate_limits,
 )
 from hsc.control.operator_arm import LOCKED_AXES, ModeSwitch, OperatorCommand, operator_arm_command
 from hsc.control.status import ControlStatus, Mode
@@ -50,7 +51,7 @@ from hsc.control.stiffness import (
 from hsc.costs import CostEvaluation
 from hsc.devices.profiles import DeviceProfile
 from hsc.devices.saturation import wrench_caps
-from hsc.errors import InvalidConfiguration, InvalidParameter
+from hsc.errors import InvalidConfiguration
 from hsc.system import DualArmSystem
 from hsc.validation import positive_number, rotation_matrix
 from hsc.vision import CameraIntrinsics, Feature, project_optical_xyz
@@ -186,15 +187,8 @@ class SharedController:
         p = self.params
         self.limiters: dict[str, JointRateLimiter] = {}
         if p.limit_joint_rates:
-            for name, arm, acc, jerk in (("a", system.arm_a, p.acceleration_limit_a, p.jerk_limit_a),
-                                         ("b", system.arm_b, p.acceleration_limit_b, p.jerk_limit_b)):
-                # a layout's per-joint figures (joint_limits, docs/scene-layout.md) describe that robot
-                acc = tuple(arm.acceleration_max) if arm.acceleration_max is not None else acc
-                jerk = tuple(arm.jerk_max) if arm.jerk_max is not None else jerk
-                if len(acc) != arm.dof or len(jerk) != arm.dof:
-                    raise InvalidParameter(f"ControlParams.acceleration_limit_{name} and jerk_limit_{name} need "
-                                           f"{arm.dof} values (arm {name.upper()}'s joints), got {len(acc)} and "
-                                           f"{len(jerk)}")
+            for name, arm in (("a", system.arm_a), ("b", system.arm_b)):
+                acc, jerk = arm_rate_limits(arm, p, name)
                 self.limiters[name] = JointRateLimiter(acc, jerk, arm.qdot_max, self.control_period,
                                                        arm.q_min, arm.q_max)
         self._stiffness_bound = stiffness_bound(p, self.control_period)

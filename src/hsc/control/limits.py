@@ -50,6 +50,7 @@ trial; ``reset(qdot)`` starts from a known (measured) velocity instead.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -164,3 +165,17 @@ class JointRateLimiter:
                                          lo, hi, self._brake_delay, self.period, LIMIT_MARGIN)
         self.velocity, self.acceleration = qdot, a
         return qdot.copy(), flags
+
+
+def arm_rate_limits(arm: Any, params: Any, which: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(acceleration [rad/s^2], jerk [rad/s^3]) per joint of arm ``which`` ("a" or "b"): the layout's
+    per-joint figures (``arm.acceleration_max``/``jerk_max``, joint_limits in docs/scene-layout.md)
+    where it gives them, since they describe that robot, else ControlParams' ``acceleration_limit_<which>``
+    and ``jerk_limit_<which>`` (``params``)."""
+    acc = tuple(arm.acceleration_max) if arm.acceleration_max is not None else getattr(
+        params, f"acceleration_limit_{which}")
+    jerk = tuple(arm.jerk_max) if arm.jerk_max is not None else getattr(params, f"jerk_limit_{which}")
+    if len(acc) != arm.dof or len(jerk) != arm.dof:
+        raise InvalidParameter(f"ControlParams.acceleration_limit_{which} and jerk_limit_{which} need {arm.dof} "
+                               f"values (arm {which.upper()}'s joints), got {len(acc)} and {len(jerk)}")
+    return acc, jerk

@@ -1,13 +1,24 @@
-"""A velocity-controlled arm behind ros2_control's topics, as a :class:`~hsc.devices.base.Robot`.
+"""An arm behind ros2_control's topics, as a :class:`~hsc.devices.base.Robot`: velocity or trajectory commands.
 
 - in: ``sensor_msgs/JointState`` on ``state_topic`` (default ``/<name>/joint_states``, as a
   namespaced ``joint_state_broadcaster`` publishes it). Joints are matched **by name** to the arm
   model's chain (``Arm.joint_names``, or the ``joint_names`` given here when the robot names them
   otherwise, e.g. with a prefix); extra joints (a gripper's fingers, another arm) are ignored.
-- out: ``std_msgs/Float64MultiArray`` on ``command_topic`` (default
-  ``/<name>/forward_velocity_controller/commands``), ``data`` = joint velocities [rad/s] in the
-  chain order, which must be the order of the controller's ``joints`` parameter. A forward
-  controller holds its last command, so :meth:`stop` publishes zeros, and :meth:`close` stops first.
+- out, ``command_out="velocity"`` (the default): ``std_msgs/Float64MultiArray`` on ``command_topic``
+  (default ``/<name>/forward_velocity_controller/commands``), ``data`` = joint velocities [rad/s] in
+  the chain order, which must be the order of the controller's ``joints`` parameter. A forward
+  controller holds its last command, so :meth:`stop` publishes zeros, and :meth:`close` stops first;
+  if this process dies the arm keeps its last velocity.
+- out, ``command_out="trajectory"``: ``trajectory_msgs/JointTrajectory`` on ``trajectory_topic``
+  (default ``/<name>/joint_trajectory_controller/joint_trajectory``), for a
+  joint_trajectory_controller: ``joint_names`` the wire names, header stamp zero (start on arrival),
+  one point a control period ahead at the commanded velocity and a braking tail to rest, the last
+  point at most ``horizon`` [s] ahead (:mod:`hsc.control.command_horizon`). When the commands stop,
+  for whatever reason, the controller runs out the last trajectory and holds its last point: the arm
+  stops by itself within the horizon. Needs the controller's ``rate_limits`` (acceleration, jerk per
+  joint) and ``period``; the commands must respect :meth:`trajectory_speed_caps` (``hsc run`` caps the
+  arm's speed limits there). :meth:`open` waits ``open_timeout`` for the controller to subscribe and
+  names the topic when none does.
 - out: ``std_msgs/Bool`` on ``gripper_topic`` (default ``/<name>/gripper/command``; true = close),
   published on every :meth:`write_gripper`. ``gripper_topic=None`` for an arm without a gripper.
 
@@ -34,19 +45,23 @@ from typing import Any
 
 import numpy as np
 
+from hsc.control.command_horizon import DEFAULT_HORIZON, HorizonTrajectory, TrajectoryPoints
 from hsc.devices.base import JointSample
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
 from hsc.ros2.node import RosNode, qos_command, qos_state, stamp_seconds
 from hsc.validation import nonnegative_number
 
-__all__ = ["Ros2Robot"]
+__all__ = ["COMMAND_OUTS", "Ros2Robot"]
+
+COMMAND_OUTS = ("velocity", "trajectory")  # command_out: forward velocity controller, joint_trajectory_controller
 
 FINAL_COMMAND_GRACE = 0.05  # [s] close() waits this long after the final zero command
 
 
 class Ros2Robot:
     """``Ros2Robot(arm, name="arm_a", *, node=None, state_topic=None, command_topic=None,
-    gripper_topic="", joint_names=None, open_timeout=5.0, clock=time.monotonic)``.
+    gripper_topic="", joint_names=None, open_timeout=5.0, clock=time.monotonic, command_out="velocity",
+    trajectory_topic=None, horizon=0.1, rate_limits=None, period=None)``.
 
     ``arm`` is the :class:`hsc.Arm` model (its chain order, names and ``qdot_max``). ``node``: a
     :class:`hsc.ros2.node.RosNode` shared with the other backends (``hsc run`` uses one node named
@@ -60,7 +75,10 @@ class Ros2Robot:
                  state_topic: str | None = None, command_topic: str | None = None,
                  gripper_topic: str | bool | None = "",
                  joint_names: Sequence[str] | None = None, open_timeout: float = 5.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, command_out: str = "velocity",
+                 trajectory_topic: str | None = None, horizon: float = DEFAULT_HORIZON,
+                 rate_limits: tuple[Sequence[float], Sequence[float]] | None = None,
+                 period: float | None = None) -> None:
         self.arm = arm
         self.name = str(name)
         self.joint_names: tuple[str, ...] = tuple(arm.joint_names)
@@ -75,6 +93,17 @@ class Ros2Robot:
         self.qdot_max = np.array(arm.qdot_max, dtype=float)
         self.state_topic = state_topic or f"/{self.name}/joint_states"
         self.command_topic = command_topic or f"/{self.name}/forward_velocity_controller/commands"
+        if command_out not in COMMAND_OUTS:
+            raise InvalidParameter(f"{self.name}: command_out must be one of {', '.join(COMMAND_OUTS)}, got "
+                                   f"{command_out!r}")
+        self.command_out = command_out
+        self.trajectory_topic = trajectory_topic or f"/{self.name}/joint_trajectory_controller/joint_trajectory"
+        self.trajectory: HorizonTrajectory | None = None
+        if command_out == "trajectory":
+            if rate_limits is None or period is None:
+                raise InvalidParameter(f"{self.name}: command_out 'trajectory' needs the controller's rate_limits "
+                                       "(acceleration, jerk per joint) and its period")
+            self.trajectory = HorizonTrajectory(rate_limits[0], rate_limits[1], self.qdot_max, period, horizon)
         if not (gripper_topic is None or gripper_topic is False or isinstance(gripper_topic, str)):
             raise InvalidParameter(f"{self.name}: gripper_topic must be a topic name, \"\" (the default) or "
                                    f"None/false (no gripper), got {gripper_topic!r}")
@@ -95,6 +124,7 @@ class Ros2Robot:
         self._sub: Any = None
         self._msg_cls: Any = None
         self._bool_cls: Any = None
+        self._point_cls: Any = None
         self.last_command = np.zeros(self.dof)  # [rad/s] chain order, as last published
         self.last_command_time = -math.inf  # [s] clock() when it was published
         self.commands_sent = 0
@@ -109,8 +139,15 @@ class Ros2Robot:
         from std_msgs.msg import Bool, Float64MultiArray
 
         node = self._node.node
-        self._msg_cls, self._bool_cls = Float64MultiArray, Bool
-        self._pub = node.create_publisher(Float64MultiArray, self.command_topic, qos_command())
+        self._bool_cls = Bool
+        if self.trajectory is None:
+            self._msg_cls = Float64MultiArray
+            self._pub = node.create_publisher(Float64MultiArray, self.command_topic, qos_command())
+        else:
+            from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+            self._msg_cls, self._point_cls = JointTrajectory, JointTrajectoryPoint
+            self._pub = node.create_publisher(JointTrajectory, self.trajectory_topic, qos_command())
         if self.gripper_topic:
             self._grip_pub = node.create_publisher(Bool, self.gripper_topic, qos_command())
         self._sub = node.create_subscription(JointState, self.state_topic, self._on_state, qos_state())
@@ -124,6 +161,12 @@ class Ros2Robot:
             error = self._fatal
             self.close()
             raise DeviceError(error)
+        if self.trajectory is not None and self.open_timeout > 0 and not self._node.wait_for(
+                lambda: self._node.count_subscribers(self.trajectory_topic) > 0, self.open_timeout):
+            self.close()
+            raise DeviceUnavailable(f"{self.name}: no joint_trajectory_controller subscribes to "
+                                    f"{self.trajectory_topic} within {self.open_timeout:g} s; is it loaded and active "
+                                    "(or `hsc sim-robot` running)?")
 
     def close(self) -> None:
         if self._node is None:
@@ -221,11 +264,41 @@ class Ros2Robot:
         return self._rejected
 
     # -- commands out
-    def _publish(self, qdot: np.ndarray) -> None:
+    def trajectory_speed_caps(self) -> np.ndarray | None:
+        """(n,) [rad/s] the joint speeds the trajectory's braking tail stops within the horizon
+        (None in velocity mode)."""
+        return None if self.trajectory is None else self.trajectory.speed_caps()
+
+    def _trajectory_msg(self, points: TrajectoryPoints) -> Any:
+        msg = self._msg_cls()
+        msg.joint_names = list(self.wire_names)  # header stamp zero: the controller starts it on arrival
+        # positions and velocities: the controller interpolates them with cubic splines, which reproduce the
+        # points' own profile exactly (velocity linear between points); accelerations would make it quintic
+        for t, q, v in zip(points.time_from_start.tolist(), points.positions.tolist(), points.velocities.tolist(),
+                           strict=True):
+            point = self._point_cls()
+            point.positions, point.velocities = q, v
+            nanoseconds = int(round(t * 1e9))
+            point.time_from_start.sec, point.time_from_start.nanosec = divmod(nanoseconds, 1_000_000_000)
+            msg.points.append(point)
+        return msg
+
+    def _publish(self, qdot: np.ndarray, stopping: bool = False) -> None:
         if self._pub is None:
             raise DeviceError(f"{self.name}: not open")
-        msg = self._msg_cls()
-        msg.data = qdot.tolist()
+        if self.trajectory is None:
+            msg = self._msg_cls()
+            msg.data = qdot.tolist()
+        else:
+            sample = self._sample
+            if sample is None:
+                if stopping:  # nothing was ever sent: the controller holds its own reference
+                    return
+                raise DeviceLost(f"{self.name}: no joint state received on {self.state_topic} yet")
+            now = self._clock()
+            points = (self.trajectory.stop(now, sample.position) if stopping
+                      else self.trajectory.next(now, qdot, sample.position))
+            msg = self._trajectory_msg(points)
         self._pub.publish(msg)
         self.last_command = qdot
         self.last_command_time = self._clock()
@@ -244,8 +317,9 @@ class Ros2Robot:
         self._publish(np.clip(v, -self.qdot_max, self.qdot_max))
 
     def stop(self) -> None:
-        """Publish zero velocity (the forward controller holds it)."""
-        self._publish(np.zeros(self.dof))
+        """Publish zero velocity (the forward controller holds it), or, in trajectory mode, a braking
+        tail from the controller's reference to rest within the horizon."""
+        self._publish(np.zeros(self.dof), stopping=True)
 
     def write_gripper(self, closed: bool) -> None:
         if self._grip_pub is None:

@@ -28,6 +28,8 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from hsc.devices import backends
 from hsc.devices.backends import DeviceContext, build_backend
 from hsc.devices.backends import keyword_options as _backend  # the backends' --ros2-config tables
@@ -98,6 +100,7 @@ def _run(args: Any) -> int:
     device_opts = {**ros_options.get("device", {}), **device_options(getattr(args, "device_option", None), args.device)}
     params, param_set = resolve_params(args.params)
     system = paper_system(params, layout=args.layout)
+    arm_outputs = _command_outputs(system, args, ros_options, config.period)
     rates = SimRates(control_hz=args.control_hz)
     backend = backends.DEVICE_BACKENDS.get(args.device)
     use_ros = args.robot == "ros2" or (backend is not None and backend.needs_ros)
@@ -140,9 +143,10 @@ def _run(args: Any) -> int:
             from hsc.devices.ros2_robot import Ros2Robot
 
             wait = {"open_timeout": args.connect_timeout}
-            robot_a = _backend(Ros2Robot, "arm_a", {**wait, **ros_options.get("arm_a", {})}, system.arm_a,
-                               name="arm_a", node=node)
-            robot_b = _backend(Ros2Robot, "arm_b", {**wait, "gripper_topic": None, **ros_options.get("arm_b", {})},
+            robot_a = _backend(Ros2Robot, "arm_a", {**wait, **arm_outputs["arm_a"], **ros_options.get("arm_a", {})},
+                               system.arm_a, name="arm_a", node=node)
+            robot_b = _backend(Ros2Robot, "arm_b", {**wait, "gripper_topic": None, **arm_outputs["arm_b"],
+                                                    **ros_options.get("arm_b", {})},
                                system.arm_b, name="arm_b", node=node)
             if getattr(args, "objects", "topics") == "layout":
                 from hsc.devices.fixed_objects import LayoutObjects
@@ -192,8 +196,11 @@ def _run(args: Any) -> int:
         previous = {sig: signal.signal(sig, lambda signum, frame: stop.set())
                     for sig in (signal.SIGINT, signal.SIGTERM)}
         stack.callback(lambda: [signal.signal(s, h) for s, h in previous.items()])
+        outputs = ", ".join(f"{name} {robot.command_out}" + (f" (horizon {robot.trajectory.horizon:g} s)"
+                                                              if robot.trajectory is not None else "")
+                            for name, robot in (("A", robot_a), ("B", robot_b)) if hasattr(robot, "command_out"))
         print(f"hsc run: condition {cond.name}, parameters {param_set}, robot {args.robot}, device {args.device}, "
-              f"{config.control_hz:g} Hz "
+              + (f"commands to {outputs}, " if outputs else "") + f"{config.control_hz:g} Hz "
               f"(device timeout {config.device_timeout * 1e3:.0f} ms, robot timeout {config.robot_timeout * 1e3:.0f} "
               "ms); Ctrl-C stops both arms", flush=True)
         report = loop.run_realtime(args.duration, stop, after_tick=after_tick)
@@ -211,6 +218,36 @@ def _run(args: Any) -> int:
         print(f"hsc run: stopped ({report.reason}) after {report.ticks} ticks ({late}, {loop.device_losses} ticks "
               "without the device); both arms sent zero velocity", flush=True)
         return 0
+
+
+def _command_outputs(system: Any, args: Any, ros_options: dict[str, Any], period: float) -> dict[str, dict[str, Any]]:
+    """Each arm's command output (``--command-out``, ``--trajectory-horizon``, or its --ros2-config
+    section's ``command_out``/``horizon``), as keyword options of its Ros2Robot. An arm driven by
+    trajectories gets the controller's rate limits and period, and its joint speed limits capped
+    where the trajectories' braking tail still stops within the horizon (hsc.control.command_horizon):
+    the controller is built afterwards, on these limits."""
+    from hsc.control.command_horizon import HorizonTrajectory
+    from hsc.control.limits import arm_rate_limits
+    from hsc.devices.ros2_robot import COMMAND_OUTS
+
+    outputs: dict[str, dict[str, Any]] = {"arm_a": {}, "arm_b": {}}
+    for section, which, arm in (("arm_a", "a", system.arm_a), ("arm_b", "b", system.arm_b)):
+        options = ros_options.get(section, {})
+        mode = options.get("command_out", getattr(args, "command_out", "velocity"))
+        if mode not in COMMAND_OUTS:
+            raise InvalidParameter(f"[{section}] command_out must be one of {', '.join(COMMAND_OUTS)}, got {mode!r}")
+        if mode == "velocity":
+            continue
+        if args.robot != "ros2":
+            raise InvalidParameter("--command-out trajectory needs --robot ros2 (a joint_trajectory_controller); the "
+                                   "simulated cell takes velocities")
+        horizon = options.get("horizon", getattr(args, "trajectory_horizon", 0.1))
+        acc, jerk = arm_rate_limits(arm, system.params.control, which)
+        caps = HorizonTrajectory(acc, jerk, arm.qdot_max, period, horizon).speed_caps()
+        arm.qdot_max = np.minimum(arm.qdot_max, caps)
+        outputs[section] = {"command_out": "trajectory", "horizon": horizon, "rate_limits": (acc, jerk),
+                            "period": period}
+    return outputs
 
 
 def camera_objects(system: Any, robot_b: Any, node: Any, wait: dict[str, Any], ros_options: dict[str, Any],

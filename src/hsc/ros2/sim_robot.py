@@ -4,11 +4,22 @@ A stand-in for the two real arms, in its own process, so that ``hsc run --robot 
 tried (and tested) without hardware, over the same topics a ros2_control system has. Every
 control period (``--control-hz``, default 100 Hz, on a fixed grid of the monotonic clock):
 
-1. apply the newest velocity command of each arm (``std_msgs/Float64MultiArray`` on
-   ``/<arm>/forward_velocity_controller/commands``, [rad/s] in the URDF chain order) and the
-   gripper command (``std_msgs/Bool`` on ``/arm_a/gripper/command``, true = close); as a forward
-   velocity controller does, the last command is held until the next one (``--command-timeout``
-   makes it stop instead after that many seconds without a command);
+1. apply the newest command of each arm and the gripper command (``std_msgs/Bool`` on
+   ``/arm_a/gripper/command``, true = close). Each arm has both controllers a ros2_control cell
+   offers, and the newest message decides which one drives it:
+   - a forward velocity controller: ``std_msgs/Float64MultiArray`` on
+     ``/<arm>/forward_velocity_controller/commands``, [rad/s] in the URDF chain order; the last
+     command is held until the next one (``--command-timeout`` makes it stop instead after that
+     many seconds without a command);
+   - a joint_trajectory_controller: ``trajectory_msgs/JointTrajectory`` on
+     ``/<arm>/joint_trajectory_controller/joint_trajectory`` (:class:`TrajectoryFollower`): joints
+     by name, a zero header stamp starts on arrival, from the reference being followed then;
+     cubic Hermite interpolation through the points' positions and velocities; after the last
+     point that point is held. The plant gets the reference's velocity plus
+     ``JTC_POSITION_GAIN`` x its position error, as a JTC on a velocity interface commands. A
+     malformed trajectory (unknown or missing joints, wrong lengths, non-finite values, times not
+     increasing, an end in the past) is refused with one log line naming the topic, and the
+     previous one goes on;
 2. step the plant one period;
 3. publish ``sensor_msgs/JointState`` of each arm on ``/<arm>/joint_states`` (position [rad],
    velocity [rad/s]). The names are the URDF joint names, sorted by name as a broadcaster may
@@ -62,6 +73,7 @@ from hsc.trial import LIFT_SUCCESS_HEIGHT
 __all__ = ["SimRobotNode", "main"]
 
 STATUS_PERIOD = 0.1  # [s]
+JTC_POSITION_GAIN = 10.0  # [1/s] the trajectory follower's position feedback (a JTC's velocity-interface p gain)
 WORLD_FRAME = "world"
 
 _log = logging.getLogger(__name__)
@@ -100,6 +112,92 @@ class _ArmPort:
         self.received += 1
 
 
+class TrajectoryFollower:
+    """What a joint_trajectory_controller does with the trajectories of one arm (module docstring).
+
+    ``names``: the arm's joints in chain order; ``qdot_max`` (n,) [rad/s] caps the command. All times
+    are monotonic seconds; ``offset`` = monotonic - ROS time converts a non-zero header stamp."""
+
+    def __init__(self, names: list[str], qdot_max: np.ndarray) -> None:
+        self.names, self.qdot_max = names, qdot_max
+        self.dof = len(names)
+        self._index = {n: i for i, n in enumerate(names)}
+        # the active trajectory: start [s], times (K,), positions (K, n), velocities (K, n), and the
+        # reference state it starts from; None: no trajectory yet
+        self.active: tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.received = self.rejected = 0
+
+    def reference(self, now: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """(position, velocity) (n,) of the reference at ``now``, None before any trajectory."""
+        if self.active is None:
+            return None
+        start, times, qs, vs, q0, v0 = self.active
+        t = now - start
+        if t >= times[-1]:
+            return qs[-1].copy(), np.zeros(self.dof)
+        t = max(t, 0.0)
+        k = int(np.searchsorted(times, t, side="right"))
+        t0, p0, d0 = (0.0, q0, v0) if k == 0 else (float(times[k - 1]), qs[k - 1], vs[k - 1])
+        h = float(times[k]) - t0
+        s = (t - t0) / h
+        p1, d1 = qs[k], vs[k]
+        # cubic Hermite: positions and velocities at both ends of the segment
+        h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+        g00, g10, g01, g11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+        return (h00 * p0 + h10 * h * d0 + h01 * p1 + h11 * h * d1,
+                (g00 * p0 + g01 * p1) / h + g10 * d0 + g11 * d1)
+
+    def accept(self, msg: Any, now: float, offset: float, q_measured: np.ndarray) -> str | None:
+        """Take ``msg`` (a JointTrajectory) received at ``now``; the reason it was refused, or None."""
+        names = list(msg.joint_names)
+        if sorted(names) != sorted(self.names) or len(set(names)) != len(names):
+            return f"joint_names {names} are not the arm's joints {self.names}"
+        order = np.array([names.index(n) for n in self.names], dtype=np.intp)
+        points = list(msg.points)
+        reference = self.reference(now)
+        if not points:  # an empty trajectory: hold where the arm is
+            q = q_measured.copy() if reference is None else reference[0]
+            self.active = (now, np.array([1e-9]), q[None, :], np.zeros((1, self.dof)), q, np.zeros(self.dof))
+            return None
+        n = self.dof
+        times, qs, vs = [], [], []
+        for k, point in enumerate(points):
+            q = np.asarray(point.positions, dtype=float)
+            v = np.asarray(point.velocities, dtype=float)
+            if q.shape != (n,) or v.size not in (0, n):
+                return f"point {k} has {q.size} positions and {v.size} velocities for {n} joints"
+            v = np.zeros(n) if v.size == 0 else v
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+                return f"point {k} has non-finite values"
+            times.append(float(point.time_from_start.sec) + 1e-9 * float(point.time_from_start.nanosec))
+            qs.append(q[order])
+            vs.append(v[order])
+        t = np.array(times)
+        if t[0] < 0.0 or np.any(np.diff(t) <= 0.0):
+            return f"times_from_start {t.tolist()} are not increasing"
+        stamp = float(msg.header.stamp.sec) + 1e-9 * float(msg.header.stamp.nanosec)
+        start = now if stamp == 0.0 else stamp + offset
+        if start + t[-1] < now:
+            return "its end is in the past"
+        q0, v0 = (q_measured.copy(), np.zeros(n)) if reference is None else reference
+        if t[0] == 0.0:  # a first point at the start replaces the reference there
+            q0, v0 = qs[0], vs[0]
+            t, qs, vs = t[1:], qs[1:], vs[1:]
+            if t.size == 0:
+                t, qs, vs = np.array([1e-9]), [q0], [np.zeros(n)]
+        self.active = (start, t, np.array(qs), np.array(vs), q0, v0)
+        self.received += 1
+        return None
+
+    def command(self, now: float, q_measured: np.ndarray) -> np.ndarray:
+        """Joint velocity (n,) [rad/s] for the plant: the reference's velocity plus the position feedback."""
+        ref = self.reference(now)
+        if ref is None:
+            return np.zeros(self.dof)
+        q_ref, v_ref = ref
+        return np.clip(v_ref + JTC_POSITION_GAIN * (q_ref - q_measured), -self.qdot_max, self.qdot_max)
+
+
 class SimRobotNode:
     """``SimRobotNode(system, rates=None, *, node_name="hsc_sim_robot", arms=("arm_a", "arm_b"),
     command_timeout=None)``: the plant of ``system`` behind the topics of the module docstring.
@@ -125,6 +223,7 @@ class SimRobotNode:
         from geometry_msgs.msg import PointStamped, PoseStamped
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Bool, Float64, Float64MultiArray, String
+        from trajectory_msgs.msg import JointTrajectory
 
         self._types = {"js": JointState, "point": PointStamped, "pose": PoseStamped, "bool": Bool, "f64": Float64,
                        "str": String}
@@ -133,6 +232,9 @@ class SimRobotNode:
         self.ports = {which: _ArmPort(which, arm.dof, np.array(arm.qdot_max, dtype=float))
                       for which, arm in (("a", system.arm_a), ("b", system.arm_b))}
         self._joint_order: dict[str, tuple[list[str], np.ndarray]] = {}
+        self.followers: dict[str, TrajectoryFollower] = {}
+        self.driven_by = {"a": "velocity", "b": "velocity"}  # the controller the newest message went to
+        self._lock = threading.Lock()  # the executor thread takes messages, the stepping thread reads them
         self._js_pub: dict[str, Any] = {}
         for which, name, arm in (("a", arms[0], system.arm_a), ("b", arms[1], system.arm_b)):
             names = list(arm.joint_names) + (["gripper_opening"] if which == "a" else [])
@@ -141,7 +243,11 @@ class SimRobotNode:
             self._js_pub[which] = n.create_publisher(JointState, f"/{name}/joint_states", qos)
             topic = f"/{name}/forward_velocity_controller/commands"
             port = self.ports[which]
-            n.create_subscription(Float64MultiArray, topic, functools.partial(port.on_command, topic=topic),
+            n.create_subscription(Float64MultiArray, topic, functools.partial(self._on_velocity, which, topic),
+                                  qos_state())
+            self.followers[which] = TrajectoryFollower(list(arm.joint_names), port.qdot_max)
+            topic = f"/{name}/joint_trajectory_controller/joint_trajectory"
+            n.create_subscription(JointTrajectory, topic, functools.partial(self._on_trajectory, which, topic),
                                   qos_state())
         self.gripper_closed = False
         n.create_subscription(Bool, f"/{arms[0]}/gripper/command", self._on_gripper, qos_state())
@@ -169,12 +275,34 @@ class SimRobotNode:
     def _on_gripper(self, msg: Any) -> None:
         self.gripper_closed = bool(msg.data)
 
+    def _on_velocity(self, which: str, topic: str, msg: Any) -> None:
+        with self._lock:
+            self.ports[which].on_command(msg, topic)
+            self.driven_by[which] = "velocity"
+
+    def _on_trajectory(self, which: str, topic: str, msg: Any) -> None:
+        now = time.monotonic()
+        offset = now - self.ros.wall_time()
+        q = self.state.q_a if which == "a" else self.state.q_b
+        with self._lock:
+            follower = self.followers[which]
+            why = follower.accept(msg, now, offset, np.asarray(q, dtype=float))
+            if why is not None:
+                follower.rejected += 1
+                _log.warning("refusing a trajectory on %s: %s; the previous one goes on", topic, why)
+                return
+            self.driven_by[which] = "trajectory"
+
     # -- one period
     def _held_command(self, which: str, now: float) -> np.ndarray:
-        port = self.ports[which]
-        if self.command_timeout is not None and now - port.stamp > self.command_timeout:
-            return np.zeros(port.dof)
-        return port.command
+        with self._lock:
+            if self.driven_by[which] == "trajectory":
+                q = self.state.q_a if which == "a" else self.state.q_b
+                return self.followers[which].command(now, np.asarray(q, dtype=float))
+            port = self.ports[which]
+            if self.command_timeout is not None and now - port.stamp > self.command_timeout:
+                return np.zeros(port.dof)
+            return port.command
 
     def step_once(self) -> PlantState:
         now = time.monotonic()
@@ -234,8 +362,9 @@ class SimRobotNode:
         return {"t": round(s.t, 4), "success": self.success_time is not None, "success_time": self.success_time,
                 "cube_in_gripper": bool(s.cube_in_gripper), "cube_clearance": round(s.cube_clearance, 5),
                 "collisions": int(s.ab_contact_events), "failure": self.failure,
-                "commands": {w: p.received for w, p in self.ports.items()},
-                "rejected": {w: p.rejected for w, p in self.ports.items()}}
+                "commands": {w: p.received + self.followers[w].received for w, p in self.ports.items()},
+                "rejected": {w: p.rejected + self.followers[w].rejected for w, p in self.ports.items()},
+                "driven_by": dict(self.driven_by)}
 
     def publish_status(self, force: bool = False) -> None:
         t = self.state.t
