@@ -54,8 +54,15 @@ def configure_logging(level: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(join_negative_vectors(sys.argv[1:] if argv is None else argv))
+    from hsc.ros2.parameters import ROS_ARGS, split_ros_args
+
+    own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)  # ROS's from the first --ros-args on
+    args = build_parser().parse_args(join_negative_vectors(own))
+    args.ros_args = ros_args
     configure_logging(args.log_level)
+    if ros_args and args.command != "run":
+        print(f"hsc {args.command}: error: {ROS_ARGS} applies to hsc run (its ROS 2 node)", file=sys.stderr)
+        return 2
     try:
         return int(args.func(args))
     except HscError as exc:

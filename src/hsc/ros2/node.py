@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -70,7 +71,8 @@ class RosNode:
     With ``spin=False`` no thread is started and the owner calls :meth:`spin_once` itself.
     """
 
-    def __init__(self, name: str, *, namespace: str = "", domain_id: int | None = None, spin: bool = True) -> None:
+    def __init__(self, name: str, *, namespace: str = "", domain_id: int | None = None, spin: bool = True,
+                 ros_args: Sequence[str] = ()) -> None:
         if domain_id is not None and not (isinstance(domain_id, int) and 0 <= domain_id <= 232):
             raise InvalidParameter(f"ROS domain id must be an integer in [0, 232], got {domain_id!r}")
         rclpy = require_rclpy()
@@ -81,11 +83,15 @@ class RosNode:
         self.name = name
         self.context = Context()
         try:
-            rclpy.init(args=["--ros-args", "--disable-external-lib-logs"], context=self.context, domain_id=domain_id)
+            # the command line's --ros-args (remaps, parameters, a parameters file) reach this node's context
+            rclpy.init(args=[name, *ros_args, "--ros-args", "--disable-external-lib-logs"], context=self.context,
+                       domain_id=domain_id)
         except Exception as exc:  # rclpy raises its own RCLError types (e.g. a missing middleware library)
             raise DeviceUnavailable(f"ROS 2 could not start: {_first_line(exc)}; {INSTALL_HINT}") from exc
         try:
-            self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
+            # a parameter given with -p or --params-file is declared by giving it (hsc.ros2.parameters reads them)
+            self.node = rclpy.create_node(name, namespace=namespace, context=self.context,
+                                          automatically_declare_parameters_from_overrides=True)
         except Exception as exc:
             rclpy.try_shutdown(context=self.context)
             raise InvalidParameter(f"cannot create ROS 2 node {name!r}: {_first_line(exc)}") from exc

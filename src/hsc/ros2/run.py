@@ -100,10 +100,12 @@ def _run(args: Any) -> int:
     device_opts = {**ros_options.get("device", {}), **device_options(getattr(args, "device_option", None), args.device)}
     params, param_set = resolve_params(args.params)
     system = paper_system(params, layout=args.layout)
-    arm_outputs = _command_outputs(system, args, ros_options, config.period)
     rates = SimRates(control_hz=args.control_hz)
     backend = backends.DEVICE_BACKENDS.get(args.device)
     use_ros = args.robot == "ros2" or (backend is not None and backend.needs_ros)
+    ros_args = list(getattr(args, "ros_args", None) or [])
+    if ros_args and not use_ros:
+        raise InvalidParameter("--ros-args needs a ROS 2 backend (--robot ros2 or --device ros2): no ROS 2 node runs")
 
     device: Any = None
     profile = system.params.device_profile()
@@ -114,9 +116,13 @@ def _run(args: Any) -> int:
     with contextlib.ExitStack() as stack:
         if use_ros:
             from hsc.ros2.node import RosNode
+            from hsc.ros2.parameters import merge_parameters
 
-            node = RosNode("hsc")
+            node = RosNode("hsc", ros_args=ros_args)
             stack.callback(node.shutdown)
+            # the --ros2-config options are the node's parameters too; -p and --params-file win (docs/ros2.md)
+            ros_options = merge_parameters(node.node, ros_options, tuple(_SECTIONS))
+        arm_outputs = _command_outputs(system, args, ros_options, config.period)
         if backend is not None:  # built now (its profile sets the cue's limits), opened with the others
             device = build_backend(args.device, DeviceContext(profile, device_opts, args.connect_timeout, node))
             profile = device.profile
