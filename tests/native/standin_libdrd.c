@@ -6,7 +6,7 @@
  *
  * - every force command is logged with the time it arrived (CLOCK_MONOTONIC), so the servo's
  *   timing is measured from outside the servo; with HSC_STANDIN_FD_LOG set, the log is written to
- *   that file at exit (records of 7 doubles: t, fx, fy, fz, tx, ty, tz);
+ *   that file at exit (records of 7 doubles: t, fx, fy, fz, tx, ty, tz; the first 2^18 commands);
  * - the firmware watchdog: a force command arriving later than the watchdog duration after the
  *   previous one finds the forces disabled (status FORCE 0, force-off cause WATCHDOG), as the
  *   device's firmware would have done in the gap; enableForce turns them on again;
@@ -25,7 +25,7 @@
 #include <string.h>
 #include <time.h>
 
-#define LOG_MAX (1 << 21)
+#define LOG_MAX (1 << 18) /* 262 s at 1 kHz */
 #define ERROR_COM 1
 #define ERROR_TIMEOUT 7
 
@@ -144,7 +144,6 @@ int dhdSetForceAndTorque(double fx, double fy, double fz, double tx, double ty, 
         force_off_cause = 3;
     }
     last_force_time = t;
-    if (!force_log) force_log = malloc(sizeof(double) * 7 * LOG_MAX);
     if (force_log && force_count < LOG_MAX) {
         double *r = force_log + 7 * force_count;
         r[0] = t, r[1] = fx, r[2] = fy, r[3] = fz, r[4] = tx, r[5] = ty, r[6] = tz;
@@ -211,6 +210,14 @@ void standin_settings(double *out) {
     out[0] = gravity, out[1] = max_force, out[2] = max_torque, out[3] = watchdog_value, out[4] = watchdog_trips;
     out[5] = forces_on, out[6] = auto_inits, out[7] = enable_calls, out[8] = open_calls, out[9] = close_calls;
     out[10] = status_calls, out[11] = calibrated;
+}
+
+/* The log is allocated and touched when the library loads: a page fault in the servo's thread
+ * (which waits for the process's memory map, held by whatever the interpreter is mapping) would be
+ * the stand-in's delay, not the servo's. */
+__attribute__((constructor)) static void allocate_log(void) {
+    force_log = malloc(sizeof(double) * 7 * LOG_MAX);
+    if (force_log) memset(force_log, 0, sizeof(double) * 7 * LOG_MAX);
 }
 
 __attribute__((destructor)) static void write_log(void) {
