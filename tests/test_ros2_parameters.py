@@ -60,10 +60,10 @@ def test_hsc_run_takes_remaps_and_a_parameters_file_over_the_graph(domain, tmp_p
     """Arm A's joint states come on /left/joint_states only (remapped on the command line), and arm B is
     switched to velocity commands by the parameters file over --command-out trajectory: hsc run opens both
     arms and stops at the device, which nobody serves, with its one line."""
-    import hsc
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
 
+    import hsc
     from hsc.ros2.node import RosNode, qos_command, qos_state
 
     system = hsc.paper_system()
@@ -101,5 +101,55 @@ def test_hsc_run_takes_remaps_and_a_parameters_file_over_the_graph(domain, tmp_p
 ])
 def test_ros_args_where_no_node_runs_get_one_line(argv, words):
     out = subprocess.run([sys.executable, "-m", "hsc.cli", *argv], capture_output=True, text=True, timeout=120)
+    lines = [line for line in out.stderr.splitlines() if line.strip()]
+    assert out.returncode == 2 and len(lines) == 1 and words in lines[0], out.stderr
+
+
+class _Built(Exception):
+    """Raised by the recording controller: hsc run got as far as building its controller."""
+
+
+@pytest.mark.parametrize("argv, config, expected_x", [
+    (["--view-yaw", "90"], "", [0.0, 1.0, 0.0]),  # the device's x axis along the world's y
+    ([], "[operator]\nR_world_master = [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]\n", [0.0, 0.0, -1.0]),
+    ([], "[operator]\nview_yaw = 180.0\n", [-1.0, 0.0, 0.0]),
+    ([], "", None),
+])
+def test_the_operators_view_reaches_the_controller(domain, tmp_path, monkeypatch, argv, config, expected_x):
+    import numpy as np
+
+    import hsc.control.controller as controller_module
+    from hsc.cli.entry import build_parser
+    from hsc.ros2.run import _run
+
+    seen = {}
+
+    def recording(*args, **kwargs):
+        seen["R"] = kwargs.get("R_world_master")
+        raise _Built
+
+    monkeypatch.setattr(controller_module, "SharedController", recording)
+    path = tmp_path / "cell.toml"
+    path.write_text(config)
+    args = build_parser().parse_args(["run", "--robot", "sim", "--device", "ros2", "--ros2-config", str(path), *argv])
+    with pytest.raises(_Built):
+        _run(args)
+    if expected_x is None:
+        assert seen["R"] is None
+    else:
+        np.testing.assert_allclose(seen["R"][:, 0], expected_x, atol=1e-12)
+
+
+@pytest.mark.parametrize("argv, config, words", [
+    (["--view-yaw", "nan"], "", "view yaw"),
+    ([], "[operator]\nR_world_master = [[1, 0, 0], [0, 1, 0], [0, 0, 2]]\n", "rotation matrix"),
+    ([], "[operator]\nyaw = 3\n", "unknown key(s) yaw"),
+    (["--view-yaw", "10"], "[operator]\nR_world_master = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n", "once"),
+])
+def test_a_bad_view_gets_one_line(tmp_path, argv, config, words):
+    path = tmp_path / "cell.toml"
+    path.write_text(config)
+    out = subprocess.run([sys.executable, "-m", "hsc.cli", "run", "--robot", "sim", "--device", "ros2", "--ros2-config",
+                          str(path), "--duration", "1", *argv], capture_output=True, text=True, timeout=120)
     lines = [line for line in out.stderr.splitlines() if line.strip()]
     assert out.returncode == 2 and len(lines) == 1 and words in lines[0], out.stderr

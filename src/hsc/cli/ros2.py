@@ -46,6 +46,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                      help="render the cue without the energy tank (default: a real device's cue passes through "
                      "the tank at the control rate, docs/passivity.md; the simulated participant's device has its own)")
     run.add_argument("--control-hz", type=float, default=100.0, help="control rate [Hz] (default 100)")
+    run.add_argument("--view-yaw", type=float, default=None, metavar="DEG",
+                     help="the operator's view: the device's axes turned this much about the world's z (default 0: "
+                     "device x, y, z = world x, y, z); [operator] R_world_master in --ros2-config gives any rotation")
     run.add_argument("--command-out", choices=("velocity", "trajectory"), default="velocity",
                      help="with --robot ros2: what the arms are sent: joint velocities to a forward velocity "
                      "controller (default; the arm keeps the last one if hsc dies) or short trajectories ending at "

@@ -47,7 +47,8 @@ def device_names() -> tuple[str, ...]:
     return ("sim", *backends.DEVICE_BACKENDS)
 
 
-_SECTIONS = {"arm_a": "Ros2Robot", "arm_b": "Ros2Robot", "device": "Ros2Device", "objects": "Ros2Objects",
+_SECTIONS = {"operator": "the operator's view", "arm_a": "Ros2Robot", "arm_b": "Ros2Robot", "device": "Ros2Device",
+             "objects": "Ros2Objects",
              "camera": "Ros2Camera", "scene_camera": "Ros2SceneCamera"}
 
 
@@ -126,7 +127,9 @@ def _run(args: Any) -> int:
         if backend is not None:  # built now (its profile sets the cue's limits), opened with the others
             device = build_backend(args.device, DeviceContext(profile, device_opts, args.connect_timeout, node))
             profile = device.profile
-        controller = SharedController(system, cond, device=profile, control_period=config.period)
+        R_world_master = operator_view(args, ros_options.get("operator", {}))
+        controller = SharedController(system, cond, device=profile, control_period=config.period,
+                                      R_world_master=R_world_master)
         if args.robot == "sim":
             from hsc.sim.cell import SimulatedCell
 
@@ -224,6 +227,35 @@ def _run(args: Any) -> int:
         print(f"hsc run: stopped ({report.reason}) after {report.ticks} ticks ({late}, {loop.device_losses} ticks "
               "without the device); both arms sent zero velocity", flush=True)
         return 0
+
+
+def operator_view(args: Any, options: dict[str, Any]) -> np.ndarray | None:
+    """R_world_master (3, 3): the device's master frame M in world axes, as the operator sees the arms
+    (docs/frames-and-units.md). From ``[operator] R_world_master`` (a rotation matrix) or ``view_yaw``
+    [deg] in --ros2-config, or ``--view-yaw DEG``: M turned about the world's z by that angle (an operator
+    facing the cell from the side); None (M = W) when none is given. The simulated participant
+    (``--device sim``) has its own view, so it takes none."""
+    from hsc.validation import finite_number, rotation_matrix
+
+    unknown = sorted(set(options) - {"R_world_master", "view_yaw"})
+    if unknown:
+        raise InvalidParameter(f"--ros2-config [operator]: unknown key(s) {', '.join(unknown)}; valid: R_world_master, "
+                               "view_yaw")
+    yaw = options.get("view_yaw", getattr(args, "view_yaw", None))
+    if "R_world_master" in options and yaw is not None:
+        raise InvalidParameter("give the operator's view once: [operator] R_world_master or view_yaw (--view-yaw)")
+    if "R_world_master" in options:
+        R = rotation_matrix(options["R_world_master"], "[operator] R_world_master", InvalidParameter)
+    elif yaw is not None:
+        angle = math.radians(finite_number(yaw, "view yaw [deg]", InvalidParameter))
+        c, s = math.cos(angle), math.sin(angle)
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    else:
+        return None
+    if args.device == "sim":
+        raise InvalidParameter("--device sim: the simulated participant's view comes from its population; the "
+                               "operator's view (--view-yaw, [operator]) is for a real device")
+    return R
 
 
 def _command_outputs(system: Any, args: Any, ros_options: dict[str, Any], period: float) -> dict[str, dict[str, Any]]:
