@@ -62,8 +62,15 @@ def test_no_joint_at_a_limit_is_an_empty_list_and_every_field_stays(system) -> N
     data = json.loads(json.dumps(status_data(record)))
     assert data["blocks"] == []
     assert set(data) == {"t", "tick", "mode", "H", "d_min", "status", "flags", "device_lost", "clutch", "gripper",
-                         "u_m", "wrench", "qdot_a", "qdot_b", "compute_time", "blocks"}
+                         "u_m", "wrench", "qdot_a", "qdot_b", "q_a", "q_b", "tcp_a", "tcp_a_rotvec", "compute_time",
+                         "blocks"}
     assert data["tick"] == 3 and data["mode"] == record.command.mode.value
+    # the joints read and arm A's TCP there, as a pendant shows them
+    np.testing.assert_allclose(data["q_a"], q_a, atol=1e-6)
+    T = system.arm_a.tool_pose(np.array(q_a))
+    np.testing.assert_allclose(data["tcp_a"], T[:3, 3], atol=1e-6)
+    from hsc.geometry import so3_exp
+    np.testing.assert_allclose(so3_exp(np.array(data["tcp_a_rotvec"])), T[:3, :3], atol=1e-5)
     assert data["H"] == pytest.approx(record.command.cost.value)
 
 

@@ -5,7 +5,9 @@
   ``status`` (the ``hsc.ControlStatus`` bits as an int) and ``flags`` (their names),
   ``device_lost``, ``clutch``, ``gripper``, ``u_m`` (twist given to the controller, master frame
   [m/s, rad/s]), ``wrench`` (cue sent, master frame [N, N m]), ``qdot_a``/``qdot_b`` (sent
-  [rad/s]), ``compute_time`` [s], and ``blocks``: arm A's joints at a position limit this tick
+  [rad/s]), ``q_a``/``q_b`` (the joints read [rad], chain order), ``tcp_a`` and ``tcp_a_rotvec``
+  (arm A's TCP at q_a: position [m] and rotation vector [rad], world; to compare with a pendant,
+  docs/bringup.md), ``compute_time`` [s], and ``blocks``: arm A's joints at a position limit this tick
   (``Command.blocks``, hsc.control.joint_limit_yield), one object per joint with ``joint``
   (0-based index into q_a), ``name``, ``limit`` ("upper" or "lower"), ``directions`` (the master
   axes among "v_x" ... "w_z" whose commanded motion the joint blocks; empty when the autonomy
@@ -28,6 +30,7 @@ import numpy as np
 
 from hsc.control.joint_limit_yield import JointBlock
 from hsc.control.status import ControlStatus
+from hsc.geometry import so3_log
 from hsc.ros2.node import RosNode, qos_command
 
 __all__ = ["StatusPublisher", "block_entries", "status_data"]
@@ -97,6 +100,10 @@ def status_data(record: Any) -> dict[str, Any]:
         "device_lost": bool(record.device_lost), "clutch": bool(record.device.clutch),
         "gripper": bool(record.device.gripper), "u_m": _round(record.u_m), "wrench": _round(record.wrench),
         "qdot_a": _round(record.qdot_a), "qdot_b": _round(record.qdot_b),
+        # what hsc reads and computes, for checking a cell against its pendant (docs/bringup.md)
+        "q_a": _round(record.joints_a.position), "q_b": _round(record.joints_b.position),
+        "tcp_a": None if command.T_world_tool_a is None else _round(command.T_world_tool_a[:3, 3]),
+        "tcp_a_rotvec": None if command.T_world_tool_a is None else _round(so3_log(command.T_world_tool_a[:3, :3])),
         "compute_time": round(float(record.compute_time), 6),
         "blocks": block_entries(command.blocks),
     }
