@@ -28,15 +28,18 @@ def test_element_tree_is_a_copy_the_model_does_not_see_edited() -> None:
 
 
 def _count_urdf_reads(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
+    """Reads of URDF files, through the one reader of every file input (hsc.file_input)."""
+    import hsc.file_input
+
     reads: dict[str, int] = {}
-    original = Path.read_text
+    original = hsc.file_input.read_input
 
-    def counting(self: Path, *args: object, **kwargs: object) -> str:
-        if self.suffix == ".urdf":
-            reads[self.name] = reads.get(self.name, 0) + 1
-        return original(self, *args, **kwargs)  # type: ignore[arg-type]
+    def counting(path: str | Path, *args: object, **kwargs: object) -> bytes:
+        if Path(path).suffix == ".urdf":
+            reads[Path(path).name] = reads.get(Path(path).name, 0) + 1
+        return original(path, *args, **kwargs)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(Path, "read_text", counting)
+    monkeypatch.setattr(hsc.file_input, "read_input", counting)
     return reads
 
 

@@ -118,7 +118,7 @@ def _string(data: dict[str, Any], key: str, where: str, required: bool = True) -
 
 def _resolve(name: str, folder: Path, where: str) -> Path:
     for candidate in (folder / name, ROBOTS_DIR / name):
-        if candidate.is_file():
+        if candidate.exists():  # then read_input refuses what is not a regular file of bounded size
             return candidate
     raise LayoutError(f"{where}: file {name!r} not found next to the layout nor in the robots folder")
 

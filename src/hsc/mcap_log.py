@@ -36,6 +36,7 @@ import numpy as np
 
 from hsc.errors import HscError
 from hsc.extras import require
+from hsc.file_input import read_text_input
 from hsc.series_schema import encode_metadata
 
 FRAME_MASTER = "master"
@@ -164,6 +165,6 @@ def read_custom_metadata(folder: str | Path) -> dict[str, Any]:
     """The trial metadata a bag written by :func:`write_mcap` carries in its metadata.yaml ({} when none)."""
     from ruamel.yaml import YAML  # rosbags' own YAML library
 
-    info = YAML(typ="safe").load((Path(folder) / "metadata.yaml").read_text())
+    info = YAML(typ="safe").load(read_text_input(Path(folder) / "metadata.yaml", "bag metadata", HscError))
     raw = (info.get("rosbag2_bagfile_information", {}).get("custom_data") or {}).get("hsc")
     return json.loads(raw) if raw else {}

@@ -67,9 +67,9 @@ def resolve_params(spec: str | Path | None) -> tuple[SystemParams, str]:
     if isinstance(spec, str) and _is_set_name(text):
         if text in parameter_set_names():
             return load_parameter_set(text), text
-        if not Path(text).is_file():
+        if not Path(text).exists():
             raise InvalidParameter(f"--params {text!r} is neither a parameter set ({', '.join(parameter_set_names())})"
                                    " nor a file")
-    if not Path(text).is_file():
+    if not Path(text).exists():  # anything else there (a folder, /dev/zero): SystemParams.load says what it is
         raise InvalidParameter(f"parameter file not found: {text}")
     return SystemParams.load(text), text

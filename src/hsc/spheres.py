@@ -24,7 +24,6 @@ Models are stored as TOML (centres in each link's own frame, metres) and reloade
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +31,7 @@ import numpy as np
 
 from hsc.errors import ModelError
 from hsc.sphere_fit import fit_mesh
+from hsc.toml_io import read_toml
 from hsc.urdf_model import UrdfModel, load_urdf_model
 
 
@@ -90,10 +90,7 @@ class SphereModel:
     @staticmethod
     def load(path: str | Path) -> SphereModel:
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise ModelError(f"cannot read sphere model {path}: {exc}") from exc
+        data = read_toml(path, "sphere model", ModelError)
         spacing = data.get("spacing", 1.0)
         resolution = data.get("resolution", 0.03)
         grouped: dict[str, tuple[list[list[float]], list[float]]] = {}

@@ -3,7 +3,9 @@
 :func:`read_toml` turns each way a file can be unusable into the caller's :class:`~hsc.errors.HscError`
 subclass with the file's name: unreadable (missing, a folder, no permission), not UTF-8 (TOML files
 are UTF-8 by the specification), malformed, nested too deeply for the parser (Python's tomllib
-recurses per level: a few thousand nested arrays exhaust the stack), or holding an integer outside
+recurses per level: a few thousand nested arrays exhaust the stack), not a regular file of at most
+4 MB (:func:`hsc.file_input.read_input`: a FIFO or ``/dev/zero`` is refused before it is read), or
+holding an integer outside
 TOML's 64-bit range (the specification asks readers to refuse those; Python would otherwise keep a
 400-digit integer that overflows the first float conversion).
 """
@@ -15,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from hsc.errors import HscError
+from hsc.file_input import MAX_TEXT_BYTES, read_text_input
 
 __all__ = ["MAX_DEPTH", "parse_toml", "read_toml"]
 
@@ -37,12 +40,7 @@ def parse_toml(text: str, where: str, error: type[HscError]) -> dict[str, Any]:
 def read_toml(path: str | Path, what: str, error: type[HscError]) -> dict[str, Any]:
     """Read and parse a UTF-8 TOML file; ``what`` (e.g. "parameter file") starts the messages."""
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise error(f"cannot read {what} {path}: not UTF-8 text (byte {exc.start})") from None
-    except OSError as exc:
-        raise error(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    text = read_text_input(path, what, error, MAX_TEXT_BYTES)
     return parse_toml(text, f"cannot read {what} {path}", error)
 
 

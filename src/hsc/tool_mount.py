@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from hsc.errors import LayoutError, ModelError
+from hsc.file_input import read_text_input
 from hsc.geometry import matrix_to_rpy, pose_matrix
 from hsc.layout import CAMERA_OPTIONS, GRIPPER_OPTIONS
 from hsc.robots.dh import homogeneous
@@ -146,10 +147,7 @@ def layout_urdf(path: Path, tool_frame: str, gripper: str = "urdf", camera: str 
                 locked_joints: Mapping[str, float] | None = None) -> tuple[UrdfModel, str]:
     """:func:`mounted_urdf` of a layout arm's file: the file read once per call, the model built
     once per (file content, options)."""
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise ModelError(f"cannot read URDF {path}: {exc}") from exc
+    text = read_text_input(path, "URDF", ModelError)
     locked = tuple(sorted((locked_joints or {}).items()))
     return _mounted_cached(Path(path), text, tool_frame, gripper, camera, locked)
 

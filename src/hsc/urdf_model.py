@@ -34,6 +34,8 @@ import numpy as np
 
 from hsc.errors import ModelError
 from hsc.extras import require
+from hsc.file_input import MAX_MESH_BYTES, MAX_TEXT_BYTES, check_input, read_text_input
+from hsc.meshes import mesh_links, mujoco_mesh
 
 if TYPE_CHECKING:
     import mujoco
@@ -200,10 +202,7 @@ class UrdfModel:
     @classmethod
     def load(cls, path: str | Path) -> UrdfModel:
         path = Path(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ModelError(f"cannot read URDF {path}: {exc}") from exc
+        text = read_text_input(path, "URDF", ModelError, MAX_TEXT_BYTES)
         return cls(text, path.resolve().parent, str(path))
 
     @cached_property
@@ -213,11 +212,14 @@ class UrdfModel:
             spec = mujoco.MjSpec.from_string(self.text)
         except Exception as exc:  # MuJoCo raises ValueError with its own message
             raise ModelError(f"MuJoCo cannot import URDF {self.where}: {_one_line(exc)}") from exc
+        links = mesh_links(spec)  # the link of each mesh, for the error lines (hsc.meshes)
         for mesh in spec.meshes:
+            where = f"{self.where}: link {links.get(mesh.name, '?')!r}"
             path = resolve_uri(mesh.file, self.folder)
-            if not path.is_file():
-                raise ModelError(f"{self.where}: mesh file {mesh.file!r} not found (looked at {path})")
-            mesh.file = str(path)
+            if not path.exists():
+                raise ModelError(f"{where}: mesh file {mesh.file!r} not found (looked at {path})")
+            check_input(path, f"{where}: mesh file", ModelError, MAX_MESH_BYTES)
+            mesh.file = str(mujoco_mesh(path, where))  # STL/OBJ as they are, other formats converted once
         spec.compiler.fusestatic = False
         spec.compiler.discardvisual = True
         return spec

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from hsc.errors import InvalidParameter
+from hsc.file_input import read_text_input
 from hsc.geometry import pose_matrix
 from hsc.validation import finite_number
 from hsc.vision import CameraIntrinsics
@@ -266,10 +267,7 @@ def load_camera_info(path: str | Path) -> CameraCalibration:
     import yaml
 
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise InvalidParameter(f"cannot read camera calibration {p}: {exc.strerror or exc}") from None
+    text = read_text_input(p, "camera calibration", InvalidParameter)
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -24,8 +24,6 @@ import signal
 import sys
 import threading
 import time
-import tomllib
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,6 +33,7 @@ from hsc.devices.backends import DeviceContext, build_backend
 from hsc.devices.backends import keyword_options as _backend  # the backends' --ros2-config tables
 from hsc.devices.options import device_options
 from hsc.errors import HscError, InvalidParameter
+from hsc.toml_io import read_toml
 
 __all__ = ["ROBOTS", "camera_objects", "device_names", "run"]
 
@@ -57,10 +56,7 @@ def load_ros2_config(path: str | None) -> dict[str, dict[str, Any]]:
     arguments of the backend (e.g. ``state_topic``, ``joint_names``, ``clutch_button``)."""
     if path is None:
         return {}
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise InvalidParameter(f"--ros2-config {path}: {exc}") from exc
+    data = read_toml(path, "--ros2-config", InvalidParameter)
     unknown = [k for k in data if k not in _SECTIONS]
     if unknown or not all(isinstance(v, dict) for v in data.values()):
         raise InvalidParameter(f"--ros2-config {path}: sections must be tables among {', '.join(_SECTIONS)}; "

@@ -18,6 +18,7 @@ from typing import Any
 
 from hsc.conditions import Condition
 from hsc.errors import HscError, InvalidParameter
+from hsc.file_input import MAX_TABLE_BYTES, read_text_input
 from hsc.study.plan import AnalysisPlan, resolve_plan
 from hsc.study.store import StudyStore, encode_metric, now_utc
 
@@ -100,11 +101,9 @@ def read_rows(path: Path, rating_range: tuple[float, float] = RATING_RANGE) -> l
         raise InvalidParameter(f"rating range must be (low, high) with low < high, got {rating_range!r}")
     errors: list[str] = []
     try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise CsvImportError(path, [f"cannot read the file: {exc}"]) from exc
-    except UnicodeDecodeError as exc:
-        raise CsvImportError(path, [f"the file is not UTF-8 text: {exc}"]) from exc
+        text = read_text_input(path, "trial table", HscError, MAX_TABLE_BYTES, encoding="utf-8-sig")
+    except HscError as exc:
+        raise CsvImportError(path, [str(exc)]) from None
     rows: list[_Row] = []
     reader = csv.reader(io.StringIO(text, newline=""))
     try:

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from hsc.errors import HscError
+from hsc.file_input import read_text_input
 
 PLAN_FILE = "analysis-plan.toml"
 PLAN_VERSION = 1
@@ -177,11 +178,7 @@ def parse_plan(text: str, where: str = "file") -> AnalysisPlan:
 def load_plan(path: str | Path) -> AnalysisPlan:
     """The checked plan in the file ``path`` (AnalysisPlanError if it cannot be read or is malformed)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        detail = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise AnalysisPlanError(f"cannot read the analysis plan {path}: {detail}") from None
+    text = read_text_input(path, "the analysis plan", AnalysisPlanError)
     return parse_plan(text, str(path))
 
 

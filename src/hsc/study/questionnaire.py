@@ -34,6 +34,7 @@ import pandas as pd
 from scipy import stats as sps
 
 from hsc.errors import HscError
+from hsc.file_input import MAX_TABLE_BYTES, read_text_input
 from hsc.study.design import CONDITION_NAMES
 
 QUESTIONNAIRE_FILE = "questionnaire.csv"
@@ -86,9 +87,9 @@ def read_questionnaire(path: str | Path) -> pd.DataFrame:
     scales, tlx_raw]); raises :class:`QuestionnaireError` listing every problem."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise QuestionnaireError(path, [f"cannot read the file: {exc}"]) from None
+        text = read_text_input(path, "questionnaire", HscError, MAX_TABLE_BYTES, encoding="utf-8-sig")
+    except HscError as exc:
+        raise QuestionnaireError(path, [str(exc)]) from None
     lines = list(csv.reader(text.splitlines()))
     if not lines:
         raise QuestionnaireError(path, ["the file is empty (a header line is needed)"])
