@@ -120,6 +120,7 @@ typedef struct {
     int running;
     volatile int stop;
     volatile int failed;
+    volatile int started; /* the thread: 0 starting, 1 serving, -1 forces refused, -2 first read failed */
     int realtime;
     char failure[512];
     double stall_once; /* [s] tests: the servo sleeps this long once (a host that stops) */
@@ -339,21 +340,57 @@ static int timespec_before(const struct timespec *a, const struct timespec *b) {
     return a->tv_sec < b->tv_sec || (a->tv_sec == b->tv_sec && a->tv_nsec < b->tv_nsec);
 }
 
+/* The servo thread. It enables the forces and takes the first reading itself, so that every force
+ * command from then on comes from this thread at its own priority (a creating thread descheduled
+ * between its last command and this thread's first would leave a gap, and could let the firmware
+ * watchdog trip); at a stop it sends zero force and disables the forces itself, one period after
+ * its last command. */
 static void *servo(void *arg) {
     hsc_fd *h = arg;
-    hsc_fd_sample s = h->sample;
-    double last[6] = {0}, last_stamp = -INFINITY, previous_send = -1.0;
+    char id = (char)h->id;
+    hsc_fd_sample s;
+    memset(&s, 0, sizeof s);
+    double last[6] = {0}, last_stamp = -INFINITY;
+    if (h->sdk.dhdSetForceAndTorque(0, 0, 0, 0, 0, 0, id) < 0 || h->sdk.dhdEnableForce(true, id) < 0) {
+        snprintf(h->failure, sizeof h->failure, "%s", sdk_error(h));
+        __atomic_store_n(&h->started, -1, __ATOMIC_RELEASE);
+        return NULL;
+    }
+    if (tick(h, &s, last, &last_stamp) < 0) {
+        __atomic_store_n(&h->started, -2, __ATOMIC_RELEASE);
+        return NULL;
+    }
+    double previous_send = now_s();
+    s.ticks = 1;
+    publish(h, &s);
+    __atomic_store_n(&h->started, 1, __ATOMIC_RELEASE);
     struct timespec deadline, now;
     clock_gettime(CLOCK_MONOTONIC, &deadline);
-    while (!h->stop) {
+    for (;;) {
+        timespec_add(&deadline, h->config.period);
+        clock_gettime(CLOCK_MONOTONIC, &now);
+        struct timespec late = deadline;
+        timespec_add(&late, h->config.period);
+        if (timespec_before(&late, &now)) { /* more than a period late: no catch-up burst */
+            s.overruns++;
+            deadline = now;
+        } else {
+            while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &deadline, NULL) == EINTR) {
+            }
+        }
+        if (__atomic_load_n(&h->stop, __ATOMIC_ACQUIRE)) {
+            h->sdk.dhdSetForceAndTorque(0, 0, 0, 0, 0, 0, id);
+            h->sdk.dhdEnableForce(false, id);
+            return NULL;
+        }
         if (tick(h, &s, last, &last_stamp) < 0) {
             __atomic_store_n(&h->failed, 1, __ATOMIC_RELEASE);
-            h->sdk.dhdSetForceAndTorque(0, 0, 0, 0, 0, 0, (char)h->id); /* the device may be gone */
+            h->sdk.dhdSetForceAndTorque(0, 0, 0, 0, 0, 0, id); /* the device may be gone */
             publish(h, &s);
             return NULL;
         }
         double t = now_s();
-        if (previous_send >= 0.0 && t - previous_send > s.max_interval) s.max_interval = t - previous_send;
+        if (t - previous_send > s.max_interval) s.max_interval = t - previous_send;
         previous_send = t;
         s.ticks++;
         publish(h, &s);
@@ -363,19 +400,7 @@ static void *servo(void *arg) {
             h->stall_once = 0.0;
             nanosleep(&pause, NULL);
         }
-        timespec_add(&deadline, h->config.period);
-        clock_gettime(CLOCK_MONOTONIC, &now);
-        struct timespec late = deadline;
-        timespec_add(&late, h->config.period);
-        if (timespec_before(&late, &now)) { /* more than a period late: no catch-up burst */
-            s.overruns++;
-            deadline = now;
-            continue;
-        }
-        while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &deadline, NULL) == EINTR) {
-        }
     }
-    return NULL;
 }
 
 /* Configure the device (calibration, gravity, the SDK's caps, the watchdog, forces on), take the
@@ -417,20 +442,8 @@ int hsc_fd_start(hsc_fd *h, const hsc_fd_config *config, char *err, int errlen) 
                               "(a host that stops then leaves its last force on)", dev, sdk_error(h));
         return -1;
     }
-    if (h->sdk.dhdSetForceAndTorque(0, 0, 0, 0, 0, 0, id) < 0 || h->sdk.dhdEnableForce(true, id) < 0) {
-        snprintf(err, errlen, "forces could not be enabled on the %s (%s)", dev, sdk_error(h));
-        return -1;
-    }
-    hsc_fd_sample s;
-    memset(&s, 0, sizeof s);
-    double last[6] = {0}, last_stamp = -INFINITY;
-    if (tick(h, &s, last, &last_stamp) < 0) {
-        snprintf(err, errlen, "the %s opened but could not be read (%s)", dev, h->failure);
-        h->failure[0] = 0;
-        return -1;
-    }
-    publish(h, &s);
     h->stop = 0;
+    h->started = 0;
     pthread_attr_t attr;
     pthread_attr_init(&attr);
     h->realtime = 0;
@@ -439,10 +452,7 @@ int hsc_fd_start(hsc_fd *h, const hsc_fd_config *config, char *err, int errlen) 
         pthread_attr_setinheritsched(&attr, PTHREAD_EXPLICIT_SCHED);
         pthread_attr_setschedpolicy(&attr, SCHED_FIFO);
         pthread_attr_setschedparam(&attr, &param);
-        if (pthread_create(&h->thread, &attr, servo, h) == 0) {
-            h->realtime = 1;
-            h->running = 1;
-        }
+        if (pthread_create(&h->thread, &attr, servo, h) == 0) h->realtime = h->running = 1;
         pthread_attr_destroy(&attr);
         pthread_attr_init(&attr);
     }
@@ -455,18 +465,43 @@ int hsc_fd_start(hsc_fd *h, const hsc_fd_config *config, char *err, int errlen) 
         h->running = 1;
     }
     pthread_attr_destroy(&attr);
+    int started;
+    for (int waited = 0; (started = __atomic_load_n(&h->started, __ATOMIC_ACQUIRE)) == 0; waited++) {
+        struct timespec pause = {0, 200000};
+        nanosleep(&pause, NULL);
+        if (waited > 25000) { /* 5 s */
+            h->stop = 1;
+            pthread_join(h->thread, NULL);
+            h->running = 0;
+            snprintf(err, errlen, "the servo thread of the %s did not start", dev);
+            return -1;
+        }
+    }
+    if (started < 0) {
+        pthread_join(h->thread, NULL);
+        h->running = 0;
+        if (started == -1)
+            snprintf(err, errlen, "forces could not be enabled on the %s (%s)", dev, h->failure);
+        else
+            snprintf(err, errlen, "the %s opened but could not be read (%s)", dev, h->failure);
+        h->failure[0] = 0;
+        return -1;
+    }
     return 0;
 }
 
-/* Stop the servo, send zero force, disable forces, close the device and free the handle. */
+/* Stop the servo (it sends zero force and disables forces), close the device and free the handle. */
 void hsc_fd_close(hsc_fd *h) {
     if (!h) return;
-    h->stop = 1;
-    if (h->running) pthread_join(h->thread, NULL);
-    h->running = 0;
     char id = (char)h->id;
-    h->sdk.dhdSetForceAndTorque(0, 0, 0, 0, 0, 0, id);
-    h->sdk.dhdEnableForce(false, id);
+    __atomic_store_n(&h->stop, 1, __ATOMIC_RELEASE);
+    int served = h->running && !__atomic_load_n(&h->failed, __ATOMIC_ACQUIRE);
+    if (h->running) pthread_join(h->thread, NULL); /* a serving thread sends zero and disables forces */
+    h->running = 0;
+    if (!served) { /* no thread, or it stopped on a failure: best effort from here */
+        h->sdk.dhdSetForceAndTorque(0, 0, 0, 0, 0, 0, id);
+        h->sdk.dhdEnableForce(false, id);
+    }
     h->sdk.drdClose(id);
     dlclose(h->lib);
     free(h);
