@@ -1,27 +1,41 @@
-"""Benchmark: the closed loop over ROS 2 on this machine (loopback, a private domain).
+"""Benchmark: ``hsc run`` over ROS 2 measured from outside its process, against the timing targets.
 
-``hsc sim-robot`` (the plant behind ros2_control-style topics) and ``hsc sim-device`` (the
-simulated participant at a stand-in device driver) run as child processes; this process runs the
-``hsc`` node and the loop as ``hsc run --robot ros2 --device ros2`` does, condition SHR, 100 Hz.
-Prints p50/p99 of:
+Four processes on loopback, a private domain: ``hsc sim-robot`` (the plant behind the arm
+topics, ``--robot-hz``, default 200 Hz), a step device (this script with ``--device-node``: a
+stand-in driver that publishes ``/master/twist`` and ``/master/buttons`` at ``--device-hz`` on a
+grid of its own clock, at rest, then a step of 2 cm/s along x or -x for 0.1 s, at rest again,
+the rest lasting 0.3 s plus a random number of its periods), ``hsc run --robot ros2 --device
+ros2`` (condition THR by default: arm A follows the twist alone, so it is exactly at rest before
+each step, and the haptic channel's cost is in every tick), and the listener, which is this
+process. The listener takes the DDS source timestamps of the twists and of arm A's commands (the
+send times in their processes, on the system clock) and the arrival times of the commands here:
 
-- latency from a JointState message to the velocity command it causes: from the header stamp
-  the robot put on arm A's joint state to the arrival of the command computed from it at a
-  subscriber of ``/arm_a/forward_velocity_controller/commands`` in this process. It contains the
-  transport both ways, the wait for the next tick (the loop is periodic: 0 to one period), and
-  the tick itself; the parts are printed too;
-- the loop's jitter: tick start minus its slot on the grid of the monotonic clock, and the
-  spread of the periods between tick starts.
+- command period jitter: |period - 1/control_hz| between arm A's consecutive commands, from
+  the send stamps (target: p99 <= 1 ms at 100 Hz);
+- twist-to-command reaction: from the send stamp of the first twist of a step to the first
+  command of arm A that moves (any joint above 1e-3 rad/s) after it, at its send and at its
+  arrival here (target: p99 <= 10 ms at 100 Hz, judged at the arrival);
+- late ticks: periods longer than 1.5 periods (a tick that missed its slot), from outside, and
+  the count ``hsc run`` prints itself (target: below 1 % at 250 and 500 Hz).
 
-    python benchmarks/bench_ros2.py [--seconds 10]
+    python benchmarks/bench_ros2.py [--control-hz 100] [--seconds 20] [--load] [--hsc-args "--tick timer"]
+
+``--load`` runs two simulated trials beside the measurement (both cores busy). Arguments after
+``--hsc-args`` go to ``hsc run`` as they are (one string), to compare its options.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
+import random
+import re
+import shlex
+import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -29,124 +43,212 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from ros2_support import children, new_domain_id, ros_env  # noqa: E402
+from ros2_support import Child, children, new_domain_id, ros_env  # noqa: E402
+
+STEP_SPEED = 0.02  # [m/s] the twist step along x
+STEP_LENGTH = 0.1  # [s]
+REST = 0.3  # [s] at least, between steps
+MOVING = 1e-3  # [rad/s] a command above this on any joint moves the arm
+AT_REST = 1e-4  # [rad/s] every joint below this: the arm was at rest before the step
 
 
-def pct(values: list[float] | np.ndarray, scale: float = 1e3) -> str:
+def device_node(hz: float, seconds: float, seed: int) -> int:
+    """The step device (module docstring); runs until ``seconds`` passed or SIGTERM."""
+    import signal
+
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import Joy
+
+    from hsc.ros2.node import RosNode, qos_command
+
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    ros = RosNode("bench_step_device")
+    twist_pub = ros.node.create_publisher(TwistStamped, "/master/twist", qos_command())
+    joy_pub = ros.node.create_publisher(Joy, "/master/buttons", qos_command())
+    rng = random.Random(seed)
+    period = 1.0 / hz
+    rest_ticks = lambda: int(round(REST * hz)) + rng.randrange(0, 8)  # noqa: E731
+    step_ticks = int(round(STEP_LENGTH * hz))
+    sign, left, moving = 1.0, rest_ticks(), False
+    t0 = next_t = time.monotonic()
+    try:
+        while not stop.is_set() and time.monotonic() - t0 < seconds:
+            left -= 1
+            if left <= 0:
+                moving = not moving
+                left = step_ticks if moving else rest_ticks()
+                if not moving:
+                    sign = -sign
+            msg = TwistStamped()
+            ros.header(msg.header, "master")
+            msg.twist.linear.x = sign * STEP_SPEED if moving else 0.0
+            twist_pub.publish(msg)
+            joy = Joy()
+            ros.header(joy.header, "master")
+            joy.buttons = [0, 0]
+            joy_pub.publish(joy)
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                stop.wait(delay)
+            elif delay < -5 * period:
+                next_t = time.monotonic()
+    finally:
+        ros.shutdown()
+    return 0
+
+
+def pct(values: np.ndarray, scale: float = 1e3) -> str:
+    if len(values) == 0:
+        return "no samples"
     v = np.asarray(values) * scale
-    return f"p50 {np.percentile(v, 50):7.2f} ms   p99 {np.percentile(v, 99):7.2f} ms   max {np.max(v):7.2f} ms"
+    return f"p50 {np.percentile(v, 50):6.2f} ms   p99 {np.percentile(v, 99):6.2f} ms   max {np.max(v):6.1f} ms"
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seconds", type=float, default=10.0, help="measured time [s] (default 10)")
-    parser.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: a free one in 10..99)")
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--control-hz", type=float, default=100.0, help="hsc run's rate [Hz] (default 100)")
+    parser.add_argument("--device-hz", type=float, default=None,
+                        help="the step device's rate [Hz] (default 200, or the control rate above 200 Hz)")
+    parser.add_argument("--robot-hz", type=float, default=200.0, help="hsc sim-robot's rate [Hz] (default 200)")
+    parser.add_argument("--condition", default="THR", help="a teleoperated condition: T, TH, TR or THR (default)")
+    parser.add_argument("--seconds", type=float, default=20.0, help="measured time [s] (default 20)")
+    parser.add_argument("--load", action="store_true", help="two simulated trials beside the measurement")
+    parser.add_argument("--hsc-args", default="", help="more arguments for hsc run, as one string")
+    parser.add_argument("--seed", type=int, default=0, help="the step device's random rests (default 0)")
+    parser.add_argument("--device-node", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    domain = args.domain if args.domain is not None else new_domain_id()
-    log_dir = Path(os.environ.get("TMPDIR", "/tmp")) / f"hsc_bench_ros2_{os.getpid()}"
-    log_dir.mkdir(parents=True, exist_ok=True)
-    env = ros_env(domain, log_dir)
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
+    device_hz = args.device_hz or (200.0 if args.control_hz <= 200.0 else args.control_hz)
+    if args.device_node:
+        return device_node(device_hz, args.seconds, args.seed)
+    if not args.condition.upper().startswith("T"):
+        parser.error("--condition must be teleoperated (T...): in shared control arm A moves without a twist")
 
-    import hsc
-    from hsc.devices.ros2_device import Ros2Device
-    from hsc.devices.ros2_objects import Ros2Objects
-    from hsc.devices.ros2_robot import Ros2Robot
-    from hsc.loop import ClosedLoop, LoopConfig
+    tmp = Path(tempfile.mkdtemp(prefix="hsc_bench_ros2_"))
+    domain = new_domain_id()
+    env = ros_env(domain, tmp)
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR"):
+        os.environ[key] = env[key]
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray, String
+
     from hsc.ros2.node import RosNode
-    from hsc.ros2.status import StatusPublisher
-    from hsc.trial import STUDY_PARAMS
 
-    system = hsc.paper_system(STUDY_PARAMS)
-    controller = hsc.SharedController(system, hsc.Condition.parse("SHR"))
-    with children(env) as start:
-        robot_proc = start("sim-robot", "sim-robot", "--duration", str(args.seconds + 30))
-        device_proc = start("sim-device", "sim-device", "--duration", str(args.seconds + 30))
-        node = RosNode("hsc")
-        probe = RosNode("bench_probe")
-        try:
-            from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-            from std_msgs.msg import Float64MultiArray
+    twists: list[tuple[float, bool]] = []  # (send stamp [s], moving)
+    commands: list[tuple[float, float, float]] = []  # (send stamp [s], arrival [s], max |qdot|)
+    node = RosNode("bench_listener", domain_id=domain)
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
-            arrivals: list[tuple[float, np.ndarray]] = []  # (wall time, data) of arm A's commands
-            lock = threading.Lock()
+    def on_twist(msg: TwistStamped, info: dict) -> None:
+        twists.append((info["source_timestamp"] * 1e-9, msg.twist.linear.x != 0.0))
 
-            def on_command(msg: Float64MultiArray) -> None:
-                now = time.time()
-                with lock:
-                    arrivals.append((now, np.array(msg.data)))
+    def on_command(msg: Float64MultiArray, info: dict) -> None:
+        arrived = time.time()
+        commands.append((info["source_timestamp"] * 1e-9, arrived, float(np.max(np.abs(msg.data)))))
 
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-            probe.node.create_subscription(Float64MultiArray, "/arm_a/forward_velocity_controller/commands",
-                                           on_command, qos)
-            robot_a = Ros2Robot(system.arm_a, "arm_a", node=node, open_timeout=30.0)
-            robot_b = Ros2Robot(system.arm_b, "arm_b", node=node, gripper_topic=None, open_timeout=30.0)
-            device = Ros2Device(controller.device, node=node, open_timeout=30.0)
-            objects = Ros2Objects(node=node, open_timeout=30.0)
-            status = StatusPublisher(node, (system.arm_a.joint_names, system.arm_b.joint_names))
-            wall_minus_mono = time.time() - time.monotonic()
-            ticks: list[tuple[float, float, float, float, np.ndarray]] = []  # (t, arrival, header, compute, qdot_a)
+    compute: list[float] = []  # [s] the ticks' own time, from /hsc/status
 
-            def on_tick(record: object) -> None:
-                status.publish(record)
-                ja = record.joints_a  # type: ignore[attr-defined]
-                ticks.append((record.t, ja.stamp, ja.header_stamp, record.compute_time,  # type: ignore[attr-defined]
-                              record.qdot_a))  # type: ignore[attr-defined]
+    def on_status(msg: String) -> None:
+        compute.append(json.loads(msg.data)["compute_time"])
 
-            loop = ClosedLoop(controller, robot_a, robot_b, device, objects,
-                              LoopConfig(robot_timeout=0.5), on_tick=on_tick)
-            loop.warm_up()
-            for backend in (robot_a, robot_b, device, objects):
-                backend.open()
-            time.sleep(1.0)  # the participant starts driving
-            report = loop.run_realtime(args.seconds)
-            loop.safe_stop()
-            for backend in (objects, device, robot_b, robot_a):
-                backend.close()
-            time.sleep(0.2)
-        finally:
-            probe.shutdown()
-            node.shutdown()
-        if report.error is not None:
-            print(f"the loop ended early: {report.reason}\n{robot_proc.output()}\n{device_proc.output()}")
-            raise SystemExit(1)
-
-    # match each tick's arm A command with its arrival at the probe (the n-th message with that data
-    # after the tick); the commands change every tick while the arm moves, so take unique ones only
-    with lock:
-        got = list(arrivals)
-    latency, transport_in, wait, compute, transport_out = [], [], [], [], []
+    node.node.create_subscription(TwistStamped, "/master/twist", on_twist, qos)
+    node.node.create_subscription(String, "/hsc/status", on_status, qos)
+    node.node.create_subscription(Float64MultiArray, "/arm_a/forward_velocity_controller/commands", on_command, qos)
+    duration = str(args.seconds + 40.0)
+    hsc_bin = str(Path(sys.executable).with_name("hsc"))
+    loaders: list[subprocess.Popen] = []
+    try:
+        with children(env) as start:
+            start("sim-robot", "sim-robot", "--control-hz", f"{args.robot_hz:g}", "--duration", duration)
+            device = Child("step device", [sys.executable, str(Path(__file__).resolve()), "--device-node",
+                                           "--device-hz", f"{device_hz:g}", "--seconds", duration,
+                                           "--seed", str(args.seed)], env)
+            run = start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--condition", args.condition,
+                        "--control-hz", f"{args.control_hz:g}", "--duration", str(args.seconds + 8.0),
+                        "--connect-timeout", "40",
+                        *shlex.split(args.hsc_args))
+            try:
+                t0 = time.monotonic()
+                while len(commands) < 100 and time.monotonic() - t0 < 60.0 and run.alive():
+                    time.sleep(0.1)
+                if len(commands) < 100:
+                    print("bench_ros2: hsc run sent no commands within 40 s\n" + run.output(), file=sys.stderr)
+                    return 1
+                if args.load:
+                    loaders = [subprocess.Popen([hsc_bin, "trial", "--condition", "SHR", "--subject", str(i),
+                                                 "--out", str(tmp / f"load{i}")], stdout=subprocess.DEVNULL,
+                                                stderr=subprocess.DEVNULL) for i in range(2)]
+                    time.sleep(2.0)
+                load0 = os.getloadavg()[0]
+                n0, k0, c0 = len(commands), len(twists), len(compute)
+                time.sleep(args.seconds)
+                n1, k1, c1 = len(commands), len(twists), len(compute)
+                load1 = os.getloadavg()[0]
+                run.wait(30.0)
+            finally:
+                device.kill()
+    finally:
+        for p in loaders:
+            p.kill()
+        node.shutdown()
+    if any("Traceback" in line for line in run.stderr):
+        print(run.output(), file=sys.stderr)
+    summary = next((line for line in reversed(run.stdout) if "stopped" in line or "error" in line),
+                   " ".join(run.stderr[-1:]))
+    period = 1.0 / args.control_hz
+    cmd = np.array(commands[n0:n1])
+    sent, arrived, size = cmd[:, 0], cmd[:, 1], cmd[:, 2]
+    periods = np.diff(sent)
+    jitter = np.abs(periods - period)
+    late_outside = int(np.sum(periods > 1.5 * period))
+    reaction_sent, reaction_arrived = [], []
+    tw = twists[k0:k1]
     j = 0
-    for t, arrived, header, comp, qdot in ticks:
-        t_wall = t + wall_minus_mono
-        while j < len(got) and got[j][0] < t_wall:
-            j += 1
-        k = j
-        while k < len(got) and not np.array_equal(got[k][1], qdot):
-            k += 1
-        if k == len(got) or header is None or not np.any(qdot):
+    for i in range(1, len(tw)):
+        if not (tw[i][1] and not tw[i - 1][1]):
             continue
-        received = got[k][0]
-        latency.append(received - header)
-        transport_in.append(arrived + wall_minus_mono - header)
-        wait.append(t - arrived)
-        compute.append(comp)
-        transport_out.append(received - (t_wall + comp))
-    lateness = np.array(report.lateness)
-    starts = np.array([t for t, *_ in ticks])
-    periods = np.diff(starts)
-    print(f"ROS 2 loop, {report.ticks} ticks at 100 Hz ({report.overruns} overruns, {report.resyncs} resyncs), "
-          f"{len(latency)} matched commands")
-    print(f"  JointState -> velocity command   {pct(latency)}")
-    print(f"    transport in (robot -> hsc)    {pct(transport_in)}")
-    print(f"    wait for the tick              {pct(wait)}")
-    print(f"    tick (read, controller, write) {pct(compute)}")
-    print(f"    transport out (hsc -> robot)   {pct(transport_out)}")
-    print(f"  loop jitter, start - slot        {pct(lateness)}")
-    print(f"  loop period - 10 ms              {pct(np.abs(periods - 0.01))}  (absolute)")
+        t_step = tw[i][0]
+        while j < len(sent) and sent[j] <= t_step:
+            j += 1
+        if j == 0 or j == len(sent) or size[j - 1] > AT_REST:
+            continue
+        k = j
+        while k < len(sent) and size[k] <= MOVING and sent[k] - t_step < 0.1:
+            k += 1
+        if k < len(sent) and size[k] > MOVING:
+            reaction_sent.append(sent[k] - t_step)
+            reaction_arrived.append(arrived[k] - t_step)
+    r_arr = np.array(reaction_arrived)
+    hz = f"{args.control_hz:g} Hz"
+    loaded = "under load (two trials beside it)" if args.load else "quiet"
+    print(f"hsc run {args.condition} at {hz} {args.hsc_args}".rstrip()
+          + f", {loaded}; load average {load0:.2f} -> {load1:.2f}; device {device_hz:g} Hz, robot {args.robot_hz:g} Hz")
+    print(f"  {len(sent)} commands in {args.seconds:g} s, {len(r_arr)} twist steps")
+    print(f"  command period                 {pct(periods)}")
+    print(f"  command period jitter          {pct(jitter)}")
+    print(f"  twist -> command, sent         {pct(np.array(reaction_sent))}")
+    print(f"  twist -> command, arrived here {pct(r_arr)}")
+    print(f"  the tick's own time (status)   {pct(np.array(compute[c0:c1]))}")
+    print(f"  late (period > 1.5 T), outside {late_outside} of {len(periods)} "
+          f"({100.0 * late_outside / max(1, len(periods)):.2f} %)")
+    print(f"  hsc run: {summary.strip()}")
+    if args.control_hz == 100.0 and len(r_arr):
+        ok_j = np.percentile(jitter, 99) <= 1e-3
+        ok_r = np.percentile(r_arr, 99) <= 10e-3
+        print(f"  targets at 100 Hz: jitter p99 <= 1 ms {'met' if ok_j else 'NOT met'}, "
+              f"reaction p99 <= 10 ms {'met' if ok_r else 'NOT met'}")
+    else:
+        ok = late_outside < 0.01 * len(periods)
+        print(f"  target at {hz}: late ticks < 1 % {'met' if ok else 'NOT met'}")
+    match = re.search(r"(\d+) late", summary)
+    if match:
+        print(f"  late ticks counted by hsc run: {match.group(1)}")
     print(f"  machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
           f"middleware {os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)')}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -20,6 +20,7 @@ import pinocchio as pin
 from hsc import _arm_kernels
 from hsc.errors import InvalidConfiguration, ModelError
 from hsc.extras import install_hint, missing_modules
+from hsc.frame_names import check_unique_links, frame_id, has_frame
 from hsc.sphere_fit import LinkCoverage, coverage
 from hsc.spheres import SphereModel, spheres_from_urdf
 from hsc.urdf_model import UrdfModel
@@ -123,6 +124,7 @@ class Arm:
         else:
             path = Path(path)
             urdf = UrdfModel.load(path)
+        check_unique_links(urdf.links, str(path))
         text, continuous = _continuous_as_revolute(urdf)
         try:
             full = pin.buildModelFromXML(text)
@@ -155,18 +157,15 @@ class Arm:
         return arm
 
     def _frame_id(self, frame: str) -> int:
-        if not self.model.existFrame(frame):
-            names = sorted({f.name for f in self.model.frames})
-            raise ModelError(f"frame {frame!r} not in arm {self.name!r}; frames: {', '.join(names)}")
-        return int(self.model.getFrameId(frame))
+        return frame_id(self.model, frame, f"arm {self.name!r}")  # a link's frame before a joint's (hsc.frame_names)
 
     def _attach_spheres(self, spheres: SphereModel, exclude: tuple[str, ...]) -> None:
         model = self.model
         joints, centres, radii, env, links = [], [], [], [], []
         for ls in spheres.links:
-            if not model.existFrame(ls.link):
+            if not has_frame(model, ls.link):
                 raise ModelError(f"sphere model names link {ls.link!r}, which arm {self.name!r} lacks")
-            frame = model.frames[model.getFrameId(ls.link)]
+            frame = model.frames[frame_id(model, ls.link, f"arm {self.name!r}: sphere model")]
             M = frame.placement.homogeneous
             joint = int(frame.parentJoint)
             if joint == 0:  # fixed to the world: pre-apply the base pose (oMi[0] is identity)
@@ -379,10 +378,10 @@ def check_coverage(urdf: UrdfModel, spheres: SphereModel, tolerance: float = COV
 
 
 def _reduce_to_tool_chain(model: pin.Model, tool_frame: str, locked: dict[str, float], where: str) -> pin.Model:
-    if not model.existFrame(tool_frame):
+    if not has_frame(model, tool_frame):
         names = sorted({f.name for f in model.frames if f.name != "universe"})
         raise ModelError(f"{where}: tool frame {tool_frame!r} not found; frames: {', '.join(names)}")
-    tool_joint = model.frames[model.getFrameId(tool_frame)].parentJoint
+    tool_joint = model.frames[frame_id(model, tool_frame, f"{where}: tool frame")].parentJoint
     chain = set(model.supports[tool_joint])
     for name in locked:
         if not model.existJointName(name):
@@ -400,7 +399,30 @@ def _reduce_to_tool_chain(model: pin.Model, tool_frame: str, locked: dict[str, f
         if not math.isfinite(value):
             raise ModelError(f"{where}: locked value of {name!r} is not finite")
         q_ref[model.idx_qs[j]] = value
-    return pin.buildReducedModel(model, to_lock, q_ref)
+    # Pinocchio finds a locked joint's frame by its name alone: a link of the same name (the SO-100's
+    # joint and link "gripper") stops it, so such joints carry a marked name while the model is reduced
+    shared = {j: model.names[j] for j in to_lock if sum(f.name == model.names[j] for f in model.frames) > 1}
+    _rename_joints(model, {j: f"{name}#locked" for j, name in shared.items()})
+    reduced = pin.buildReducedModel(model, to_lock, q_ref)
+    _rename_frames(reduced, {f"{name}#locked": name for name in shared.values()})
+    return reduced
+
+
+def _rename_joints(model: pin.Model, names: dict[int, str]) -> None:
+    """Joint ``j`` and its joint frame renamed ``names[j]`` (in place)."""
+    for j, name in names.items():
+        for i, frame in enumerate(model.frames):
+            if frame.type == pin.FrameType.JOINT and frame.name == model.names[j]:
+                frame.name = name
+                model.frames[i] = frame
+        model.names[j] = name
+
+
+def _rename_frames(model: pin.Model, names: dict[str, str]) -> None:
+    for i, frame in enumerate(model.frames):
+        if frame.name in names:
+            frame.name = names[frame.name]
+            model.frames[i] = frame
 
 
 def _continuous_as_revolute(urdf: UrdfModel) -> tuple[str, tuple[str, ...]]:

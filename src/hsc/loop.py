@@ -21,7 +21,9 @@ Any exception inside a tick sends zero velocity to both arms and a zero wrench b
 propagates (:meth:`ClosedLoop.safe_stop`). :meth:`ClosedLoop.warm_up` runs the controller once on
 the arms' home configuration before anything is connected, so the compiled kernels are loaded
 and the first real tick meets its deadline. :meth:`ClosedLoop.run_realtime` ticks on a fixed
-grid of the monotonic clock and counts overruns.
+grid of the monotonic clock and counts overruns; given a :class:`Pacer` it leaves the wait between
+ticks to it instead (over ROS 2: a tick triggered by the newest samples, the messages taken in
+the loop's own thread between ticks, hsc.ros2.pacing and docs/ros2.md, "Timing").
 
 ``tank``: an :class:`hsc.tank.EnergyTank` run once per tick on the written cue with the sample's
 twist (for devices whose driver has no energy tank of its own: a ROS 2 device, a Force Dimension
@@ -36,7 +38,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -46,7 +48,7 @@ from hsc.errors import DeviceLost, InvalidParameter
 from hsc.tank import EnergyTank
 from hsc.validation import require_positive
 
-__all__ = ["ClosedLoop", "LoopConfig", "LoopReport", "RobotLost", "TickLog", "TickRecord"]
+__all__ = ["ClosedLoop", "LoopConfig", "LoopReport", "Pacer", "RobotLost", "TickLog", "TickRecord"]
 
 _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
@@ -120,6 +122,8 @@ class LoopReport:
     reason: str = ""
     error: BaseException | None = None
     lateness: list[float] = field(default_factory=list)  # [s] start time minus scheduled time, per tick
+    missed: int = 0  # paced runs: ticks whose commands went out after their period had ended
+    triggered: int = 0  # paced runs: ticks started by a new sample (the others by the pacer's timer)
 
     @property
     def exit_code(self) -> int:
@@ -128,6 +132,23 @@ class LoopReport:
 
 
 MAX_BEHIND = 5  # [periods] of lateness after which run_realtime restarts its grid from now
+
+
+class Pacer(Protocol):
+    """What a paced :meth:`ClosedLoop.run_realtime` waits with between ticks (hsc.ros2.pacing).
+
+    ``wait(slot, stop_event)`` blocks until the next tick is due, ``slot`` being its time on the
+    grid of the period (the loop's clock), and returns the slot the tick takes: ``slot`` itself for
+    a tick on the timer, or the arrival time of the sample that triggered it (the grid then
+    follows the samples). It returns early, at any time, once ``stop_event`` is set.
+    ``triggered`` says whether the last wait ended on a sample; ``close()`` ends the pacing.
+    """
+
+    triggered: bool
+
+    def wait(self, slot: float, stop_event: threading.Event) -> float: ...
+
+    def close(self) -> None: ...
 
 
 class ClosedLoop:
@@ -254,12 +275,18 @@ class ClosedLoop:
     # ------------------------------------------------------------------ real time
     def run_realtime(self, duration: float | None = None, stop_event: threading.Event | None = None,
                      after_tick: Callable[[TickRecord], Any] | None = None,
-                     clock: Callable[[], float] = time.monotonic) -> LoopReport:
+                     clock: Callable[[], float] = time.monotonic, pacer: Pacer | None = None) -> LoopReport:
         """Tick every control period on a fixed grid of ``clock`` until ``duration`` [s] has passed,
         ``stop_event`` is set, or a tick raises. ``after_tick(record)`` runs after each tick (a
         simulated cell advances its plant there). Exceptions other than KeyboardInterrupt are caught
         into the report (the arms are already stopped); KeyboardInterrupt stops the arms and
-        propagates."""
+        propagates. With a ``pacer`` (:class:`Pacer`, on ``clock``) the waits between ticks are
+        its own; it is closed when the run ends."""
+        if pacer is not None:
+            try:
+                return self._run_paced(duration, stop_event or threading.Event(), after_tick, clock, pacer)
+            finally:
+                pacer.close()
         T = self.config.period
         report = LoopReport()
         stop_event = stop_event or threading.Event()
@@ -290,6 +317,50 @@ class ClosedLoop:
                 delay = next_t - clock()
                 if delay > 0:
                     stop_event.wait(delay)
+            else:
+                report.reason = "stop requested"
+        except KeyboardInterrupt:
+            self.safe_stop()
+            raise
+        except Exception as exc:
+            report.error = exc
+            report.reason = str(exc) or type(exc).__name__
+        return report
+
+
+    def _run_paced(self, duration: float | None, stop_event: threading.Event,
+                   after_tick: Callable[[TickRecord], Any] | None, clock: Callable[[], float],
+                   pacer: Pacer) -> LoopReport:
+        """run_realtime with a pacer: the same ticks, reports and stops; the pacer decides when."""
+        T = self.config.period
+        report = LoopReport()
+        t0 = slot = pacer.wait(clock(), stop_event)  # what came before the start is taken first
+        try:
+            while not stop_event.is_set():
+                now = clock()
+                if duration is not None and now - t0 >= duration:
+                    report.reason = f"ran {duration:g} s"
+                    break
+                late = now - slot
+                report.lateness.append(late)
+                if late > T:
+                    report.overruns += 1
+                if late > MAX_BEHIND * T:
+                    report.resyncs += 1
+                    slot = now
+                record = self.tick(now)
+                if after_tick is not None:
+                    try:
+                        after_tick(record)
+                    except BaseException:
+                        self.safe_stop()
+                        raise
+                report.max_compute_time = max(report.max_compute_time, record.compute_time)
+                report.ticks += 1
+                if now + record.compute_time > slot + T:
+                    report.missed += 1
+                slot = pacer.wait(slot + T, stop_event)
+                report.triggered += bool(pacer.triggered)
             else:
                 report.reason = "stop requested"
         except KeyboardInterrupt:

@@ -78,6 +78,25 @@ def _interior_points(mesh: np.ndarray, spacing: float) -> tuple[np.ndarray, np.n
     return grid[inside], grid[~inside], spacing
 
 
+MAX_INSIDE_FACES = 4000  # above: the inside test runs on the mesh clustered to resolution / 4 (fit_mesh)
+MAX_INSIDE_POINTS = 4096  # above: the seeds are drawn from an evenly spread subset of the inside points
+
+
+def _clustered(vertices: np.ndarray, faces: np.ndarray, cell: float) -> np.ndarray:
+    """Triangles (M, 3, 3) of the mesh with its vertices merged per cubic cell of edge ``cell`` [m]
+    (each cell's vertices replaced by their mean; triangles that collapse dropped): a copy at most
+    ``cell * sqrt(3)`` from the surface, with far fewer triangles when the mesh is finer than a cell."""
+    keys = np.floor((vertices - vertices.min(axis=0)) / cell).astype(np.int64)
+    _, index, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    index = index.reshape(-1)
+    merged = np.zeros((len(counts), 3))
+    np.add.at(merged, index, vertices)
+    merged /= counts[:, None]
+    f = index[faces]
+    keep = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
+    return merged[f[keep]]
+
+
 @dataclass(frozen=True)
 class FittedSpheres:
     centres: np.ndarray  # (k, 3) [m], link frame
@@ -110,7 +129,11 @@ def fit_mesh(vertices: np.ndarray, faces: np.ndarray, resolution: float = 0.03,
     tris = _soup(vertices, faces, 2.0 * resolution)
     centroids = tris.mean(axis=1)
     corners = tris.reshape(-1, 3)
+    if len(mesh) > MAX_INSIDE_FACES:  # a fine mesh: the inside test on a coarser copy (step 2, docs)
+        mesh = _clustered(np.asarray(vertices, float), np.asarray(faces, int), resolution / 4)
     interior, exterior, grid = _interior_points(mesh, resolution)
+    if len(interior) > MAX_INSIDE_POINTS:  # the vertices standing in for a thin mesh's inside: a spread subset
+        interior = interior[np.linspace(0, len(interior) - 1, MAX_INSIDE_POINTS).astype(int)]
     best: FittedSpheres | None = None
     for k in range(1, min(max_spheres, len(interior)) + 1):
         seeds = _kmeans(interior, k)

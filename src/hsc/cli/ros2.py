@@ -46,6 +46,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                      help="render the cue without the energy tank (default: a real device's cue passes through "
                      "the tank at the control rate, docs/passivity.md; the simulated participant's device has its own)")
     run.add_argument("--control-hz", type=float, default=100.0, help="control rate [Hz] (default 100)")
+    run.add_argument("--tick", choices=("device", "robot", "timer"), default=None,
+                     help="what starts a tick over ROS 2: a new twist of the device (default with --device ros2), a "
+                     "new joint state of arm A (default otherwise with --robot ros2) or the timer (docs/ros2.md, "
+                     "Timing)")
+    run.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                     help="run the loop at SCHED_FIFO priority N (1-99) where the system permits it (default 0: "
+                     "normal scheduling; docs/ros2.md, Timing)")
     run.add_argument("--view-yaw", type=float, default=None, metavar="DEG",
                      help="the operator's view: the device's axes turned this much about the world's z (default 0: "
                      "device x, y, z = world x, y, z); [operator] R_world_master in --ros2-config gives any rotation")

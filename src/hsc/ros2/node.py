@@ -8,6 +8,11 @@ immutable object (an atomic assignment), so no lock is held in a callback.
 
 Discovery stays on this machine unless the environment says otherwise
 (:func:`hsc.ros2.loopback_by_default`); the domain is ``ROS_DOMAIN_ID`` (or ``domain_id``).
+
+:meth:`RosNode.take_spinning` hands the spinning to the caller instead: the thread stops, and the
+caller (``hsc run``'s loop, hsc.ros2.pacing) takes the messages itself between its ticks with
+rclpy's events executor, whose wait and dispatch run in C++ (docs/ros2.md, "Timing").
+:meth:`RosNode.give_back_spinning` starts the thread again.
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -23,7 +28,8 @@ import numpy as np
 from hsc.errors import DeviceUnavailable, InvalidParameter
 from hsc.ros2 import INSTALL_HINT, _first_line, loopback_by_default, require_rclpy
 
-__all__ = ["RosNode", "qos_command", "qos_latched", "qos_state", "quaternion_matrix", "stamp_seconds", "stamp_to_msg"]
+__all__ = ["EXECUTORS", "RosNode", "make_executor", "qos_command", "qos_latched", "qos_state", "quaternion_matrix",
+           "stamp_seconds", "stamp_to_msg"]
 
 
 def qos_state() -> Any:
@@ -48,6 +54,22 @@ def qos_latched() -> Any:
 
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+EXECUTORS = ("events", "single")  # rclpy's EventsExecutor (C++), its SingleThreadedExecutor (Python)
+
+
+def make_executor(kind: str, context: Any) -> Any:
+    """An rclpy executor on ``context``: "events" (rclpy.experimental's EventsExecutor) or "single"."""
+    if kind == "events":
+        from rclpy.experimental.events_executor import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == "single":
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(context=context)
+    raise InvalidParameter(f"executor must be one of {', '.join(EXECUTORS)}, got {kind!r}")
 
 
 def stamp_seconds(stamp: Any) -> float:
@@ -99,19 +121,77 @@ class RosNode:
         self.executor.add_node(self.node)
         self._thread: threading.Thread | None = None
         self._closed = False
+        self._threaded = spin
+        self._handed_over = False
+        self._taken: Any = None  # the caller's executor while it spins (take_spinning)
+        self._counted: list[tuple[Any, Any]] = []  # (subscription, its own callback) while taken
         if spin:
-            self._thread = threading.Thread(target=self._spin, name=f"ros2-{name}", daemon=True)
-            self._thread.start()
+            self._start_thread()
+
+    def _start_thread(self) -> None:
+        self._handed_over = False
+        self._thread = threading.Thread(target=self._spin, name=f"ros2-{self.name}", daemon=True)
+        self._thread.start()
 
     def _spin(self) -> None:
         try:
-            self.executor.spin()
+            while not (self._handed_over or self._closed):
+                self.executor.spin_once(timeout_sec=0.1)
         except Exception:  # the context was shut down under the executor: nothing left to do
             if not self._closed:
                 raise
 
+    def take_spinning(self, executor: str = "events") -> Callable[[float], int]:
+        """Stop the executor thread and return ``spin(timeout)``: the caller's thread then waits up
+        to ``timeout`` [s] for messages and runs the callback of one that came (``spin`` returns how
+        many subscription callbacks ran), with an ``executor`` of :data:`EXECUTORS` ("events":
+        rclpy's EventsExecutor, in C++). Callbacks then never run beside the caller's own work, so
+        they neither delay it nor hold the interpreter lock it needs. :meth:`give_back_spinning`
+        undoes it."""
+        if self._taken is not None:
+            raise InvalidParameter(f"the spinning of ROS 2 node {self.name!r} is already taken")
+        taken = make_executor(executor, self.context)  # refused before anything changes
+        if self._thread is not None:
+            self._handed_over = True
+            self.executor.wake()
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        self.executor.remove_node(self.node)
+        taken.add_node(self.node)
+        self._taken = taken
+        spin_once = taken.spin_once
+        ran = [0]
+        for sub in self.node.subscriptions:  # counted, so that the caller can tell when none is left
+            def counted(*message: Any, _callback: Any = sub.callback) -> Any:
+                ran[0] += 1
+                return _callback(*message)
+
+            self._counted.append((sub, sub.callback))
+            sub.callback = counted
+
+        def spin(timeout: float) -> int:
+            before = ran[0]
+            spin_once(timeout_sec=max(0.0, float(timeout)))
+            return ran[0] - before
+
+        return spin
+
+    def give_back_spinning(self) -> None:
+        """The node's own executor (and thread, unless made with ``spin=False``) spins again."""
+        taken, self._taken = self._taken, None
+        for sub, callback in self._counted:
+            sub.callback = callback
+        self._counted = []
+        if taken is None or self._closed:
+            return
+        taken.remove_node(self.node)
+        taken.shutdown(timeout_sec=1.0)
+        self.executor.add_node(self.node)
+        if self._threaded:
+            self._start_thread()
+
     def spin_once(self, timeout: float = 0.0) -> None:
-        self.executor.spin_once(timeout_sec=timeout)
+        (self._taken or self.executor).spin_once(timeout_sec=float(timeout))
 
     def wall_time(self) -> float:
         """[s] the node's clock (ROS time: system time unless use_sim_time), for header stamps."""
@@ -167,9 +247,11 @@ class RosNode:
             self.executor.shutdown(timeout_sec=1.0)
             if self._thread is not None:
                 self._thread.join(timeout=2.0)
+            if self._taken is not None:
+                self._taken.shutdown(timeout_sec=1.0)
         finally:
             try:
-                self.executor.remove_node(self.node)
+                (self._taken or self.executor).remove_node(self.node)
                 self.node.destroy_node()
             finally:
                 rclpy.try_shutdown(context=self.context)

@@ -94,6 +94,11 @@ def _run(args: Any) -> int:
     if args.duration is not None and not args.duration > 0:
         raise InvalidParameter(f"--duration must be > 0 [s], got {args.duration!r}")
     ros_options = load_ros2_config(args.ros2_config)
+    from hsc.realtime import check_priority, loop_settings
+    from hsc.ros2.pacing import resolve_tick, run_pacer
+
+    tick = resolve_tick(getattr(args, "tick", None), args.robot, args.device)  # docs/ros2.md, "Timing"
+    rt_priority = check_priority(getattr(args, "rt_priority", 0))
     device_opts = {**ros_options.get("device", {}), **device_options(getattr(args, "device_option", None), args.device)}
     params, param_set = resolve_params(args.params)
     system = paper_system(params, layout=args.layout)
@@ -208,12 +213,19 @@ def _run(args: Any) -> int:
               + (f"commands to {outputs}, " if outputs else "") + f"{config.control_hz:g} Hz "
               f"(device timeout {config.device_timeout * 1e3:.0f} ms, robot timeout {config.robot_timeout * 1e3:.0f} "
               "ms); Ctrl-C stops both arms", flush=True)
-        report = loop.run_realtime(args.duration, stop, after_tick=after_tick)
+        pacer = run_pacer(tick, node, config.period, robot_a, device)
+        with loop_settings(rt_priority) as refused:  # the collector frozen; SCHED_FIFO where permitted
+            for line in refused:
+                print(f"hsc run: warning: {line}", file=sys.stderr, flush=True)
+            report = loop.run_realtime(args.duration, stop, after_tick=after_tick, pacer=pacer)
         try:
             loop.safe_stop()
         except HscError as exc:
             print(f"hsc run: warning: stopping the arms: {exc}", file=sys.stderr, flush=True)
         late = f"{report.overruns} late" + (f", {report.resyncs} resyncs" if report.resyncs else "")
+        if pacer is not None:
+            late += f", {report.missed} past their period" + (f", {report.triggered} started by a new {tick} sample"
+                                                              if tick != "timer" else "")
         if report.error is not None:
             reason = " ".join(report.reason.split())
             extra = [r for r in (getattr(b, "rejection", None) for b in (robot_a, robot_b, device, objects)) if r]
