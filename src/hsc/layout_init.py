@@ -17,6 +17,9 @@ the paper has them, with ``[roles]`` naming the two. What depends on the arms:
   joint ranges among those with the cost H finite, no term violated and every sphere of the
   arm above the belt top and the floor (20 random restarts, seed 0). The paper's Viper 650 keeps
   the paper's ``home``.
+- **Roles.** A needs at least 6 joints on its chain, B at least 5 and a chain long enough to hold its
+  camera above the target from the nearest base allowed (:mod:`hsc.arm_roles`); an arm that cannot
+  is refused in one line before anything is placed.
 - **Command limits.** Each joint gets the paper's acceleration and jerk limits in
   ``joint_limits`` (ControlParams' defaults: 7.5 rad/s^2, 375 rad/s^3 for the first three joints,
   15 and 750 for the others), sized to the arm whatever its number of joints.
@@ -41,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from hsc.arm import Arm
+from hsc.arm_roles import require_role
 from hsc.errors import HscError, LayoutError
 from hsc.ik import solve_tool_pose_restarts
 from hsc.layout import PAPER_LAYOUT, load_layout
@@ -143,7 +147,10 @@ def init_cell(arm_a: ArmChoice, out: Path, arm_b: ArmChoice | None = None) -> st
         fingers = finger_joints(model_a, tool_a)
     locked = {j.name: (j.upper if math.isfinite(j.upper) else 0.0) for j in fingers}
     a0 = Arm.from_urdf(model_a, tool_frame=tool_a, name="A", locked_joints=locked)
+    require_role(a0, "A", str(arm_a.urdf))  # one line when the arm cannot do A's part (hsc.arm_roles)
     b0 = Arm.from_urdf(arm_b.urdf, tool_frame=arm_b.tool, name="B") if arm_b is not None else None
+    if b0 is not None and arm_b is not None:
+        require_role(b0, "B", str(arm_b.urdf))
     reach_a, reach_b = reach(a0), (reach(b0) if b0 is not None else 0.0)
     failure: HscError | None = None
     for share in SETBACK_SHARES:  # nearer the belt until both homes are found

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from hsc.arm import COVERAGE_TOLERANCE, Arm
+from hsc.arm_roles import roles_problem
+from hsc.errors import LayoutError
 from hsc.sphere_fit import LinkCoverage
 from hsc.spheres import SphereModel
 
@@ -41,7 +43,12 @@ class SphereReport:
 
 
 def sphere_report(urdf: str | Path, tool_frame: str, resolution: float = 0.03) -> SphereReport:
+    """The sphere model of the arm from the URDF's root to ``tool_frame`` and its coverage; an arm
+    that can be neither arm A nor arm B of the task (:mod:`hsc.arm_roles`) is refused in one line."""
     arm = Arm.from_urdf(urdf, tool_frame=tool_frame, sphere_resolution=resolution)
+    why = roles_problem(arm)
+    if why is not None:
+        raise LayoutError(f"{urdf}: arm {arm.name!r} {why}")
     return SphereReport(arm, arm.sphere_model, arm.sphere_coverage)
 
 

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from hsc.arm import Arm
+from hsc.arm_roles import require_role
 from hsc.costs import ConstraintCost, CostTerm
 from hsc.environment import Environment
 from hsc.errors import LayoutError
@@ -63,8 +64,12 @@ def arm_from_layout(layout: ArmLayout, name: str) -> Arm:
 
 
 def system_from_layout(layout: SceneLayout, params: SystemParams | None = None) -> DualArmSystem:
-    return DualArmSystem(arm_from_layout(layout.arm_a, "A"), arm_from_layout(layout.arm_b, "B"),
-                         layout.environment, params or SystemParams(), layout)
+    """The two arms and the environment of a layout; an arm with too few joints for its role is refused
+    in one line (:mod:`hsc.arm_roles`: A at least 6, B at least 5)."""
+    arm_a, arm_b = arm_from_layout(layout.arm_a, "A"), arm_from_layout(layout.arm_b, "B")
+    require_role(arm_a, "A", str(layout.arm_a.urdf), reach=False)
+    require_role(arm_b, "B", str(layout.arm_b.urdf), reach=False)
+    return DualArmSystem(arm_a, arm_b, layout.environment, params or SystemParams(), layout)
 
 
 def paper_system(params: SystemParams | None = None, layout: str | Path | None = None,
