@@ -24,7 +24,7 @@ from hsc.frame_names import check_unique_links, frame_id, has_frame
 from hsc.sphere_fit import LinkCoverage, coverage
 from hsc.spheres import SphereModel, spheres_from_urdf
 from hsc.urdf_model import UrdfModel
-from hsc.validation import finite_vector, rigid_transform
+from hsc.validation import JOINT_BOUND, finite_vector, rigid_transform
 
 log = logging.getLogger(__name__)
 COVERAGE_TOLERANCE = 0.005  # [m] a link with a sampled surface point further outside its spheres is warned about
@@ -44,6 +44,9 @@ class ArmKinematics:
     sphere_centres: np.ndarray  # (S, 3) [m], world
     sphere_jacobians: np.ndarray  # (S, 3, n): d(centre) / dq, world
     sphere_radii: np.ndarray  # (S,) [m]
+    # (6, n) the spatial Jacobian, WORLD convention: column j = (v_j, w_j), joint j's twist at the world
+    # origin (the point velocity at c is v_j + w_j x c); the Hessian-vector products of H need it
+    J_spatial: np.ndarray | None = None
 
 
 class Arm:
@@ -207,8 +210,9 @@ class Arm:
     # --- validation ------------------------------------------------------------------------
 
     def check_q(self, q: np.ndarray, what: str = "q") -> np.ndarray:
-        """``q`` [rad or m] as a new float (n,) array, or InvalidConfiguration naming the problem."""
-        return finite_vector(q, self.dof, f"{what} of arm {self.name!r}")
+        """``q`` [rad or m] as a new float (n,) array of real entries within ``JOINT_BOUND`` (1000 rad or m;
+        hsc.validation), or InvalidConfiguration naming the problem."""
+        return finite_vector(q, self.dof, f"{what} of arm {self.name!r}", bound=JOINT_BOUND)
 
     # --- kinematics --------------------------------------------------------------------------
 
@@ -220,7 +224,8 @@ class Arm:
         T_world_tool, J_tool, dJ_tool_dq, centres, sphere_J = _arm_kernels.tool_and_spheres(
             J_spatial, hessian, self._tool_row, self._tool_cols, self._joint_rows.rows, self.sphere_joint,
             self.sphere_local, self._sphere_cols)
-        return ArmKinematics(q, T_world_tool, J_tool, dJ_tool_dq, centres, sphere_J, self.sphere_radii)
+        return ArmKinematics(q, T_world_tool, J_tool, dJ_tool_dq, centres, sphere_J, self.sphere_radii,
+                             J_spatial.copy())  # J_spatial may be a view of Pinocchio's buffer
 
     def kinematics_many(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The arrays of :meth:`kinematics` at every row of ``Q`` (m, n), stacked: (q (m, n), J_tool
@@ -279,6 +284,16 @@ class Arm:
         if self.flange_frame is None:
             raise ModelError(f"arm {self.name!r} was built without a flange_frame")
         return self._T_base_world @ self.frame_pose(q, self.flange_frame)
+
+    @property
+    def tool_columns(self) -> int:
+        """How many leading chain joints move the tool point (the rest of J_tool is zero)."""
+        return self._tool_cols
+
+    @property
+    def sphere_columns(self) -> np.ndarray:
+        """(S,) how many leading chain joints move each sphere centre."""
+        return self._sphere_cols
 
     def joint_range(self) -> np.ndarray:
         """q_max - q_min, (n,) (inf for a continuous joint)."""

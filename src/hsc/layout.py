@@ -8,7 +8,6 @@ layout file's folder, else to the package's robots folder.
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,7 +19,7 @@ from hsc.errors import LayoutError
 from hsc.geometry import pose_matrix, rpy_to_matrix
 from hsc.robots import ROBOTS_DIR
 from hsc.toml_io import read_toml
-from hsc.validation import finite_vector
+from hsc.validation import ANGLE_BOUND, JOINT_BOUND, POSITION_BOUND, finite_vector, show
 
 PAPER_LAYOUT = Path(__file__).resolve().parent / "data" / "paper_scene.toml"
 
@@ -88,6 +87,17 @@ OBSTACLE_KEYS = {"plane": frozenset({"type", "name", "point", "normal"}),
 OBJECT_KEYS = frozenset({"size", "position", "mass", "friction"})
 CONFIGURATION_KEYS = frozenset({"q_a", "q_b"})
 
+# The bounds of every quantity of a layout (docs/scene-layout.md and docs/frames-and-units.md, "Input
+# limits"): positions, sizes and offsets within POSITION_BOUND [m], angles within ANGLE_BOUND [rad], joint
+# values within JOINT_BOUND [rad or m], and these per key of a joint's joint_limits (the upper bounds of the
+# accelerations and jerks are ControlParams' own)
+# [rad/s or m/s, N m or N, rad/s^2, rad/s^3]: closed ranges
+JOINT_LIMIT_BOUNDS = {"velocity": (1e-4, 100.0), "effort": (1e-4, 1.0e5), "acceleration": (0.01, 1000.0),
+                      "jerk": (0.1, 1.0e5)}
+MASS_BOUNDS = (1e-4, 1000.0)  # [kg] an object's mass
+FRICTION_BOUNDS = (1e-3, 10.0)  # [-] an object's friction coefficient
+NORMAL_MIN = 1e-6  # [-] smallest |normal| of a plane
+
 # What a trial (hsc trial, hsc study, hsc teleop) needs of a layout besides the arms
 TRIAL_OBJECTS = ("cube", "parallelepiped")  # default roles: A's object to grasp, B's target to keep in view
 TRIAL_CONFIGURATION = "home"  # the start of every trial
@@ -100,11 +110,28 @@ def _check_keys(data: dict[str, Any], allowed: frozenset[str], where: str) -> No
                           f"valid: {', '.join(sorted(allowed))}")
 
 
-def _vector(data: dict[str, Any], key: str, n: int, where: str, default: list[float] | None = None) -> np.ndarray:
+def _vector(data: dict[str, Any], key: str, n: int, where: str, default: list[float] | None = None, *,
+            bound: float = POSITION_BOUND, unit: str = "m", positive: bool = False) -> np.ndarray:
+    """``data[key]``: ``n`` finite numbers of magnitude <= ``bound`` (> 0 with ``positive``)."""
     value = data.get(key, default)
     if value is None:
         raise LayoutError(f"{where}: missing {key} (list of {n} numbers)")
-    return finite_vector(value, n, f"{where}.{key}", LayoutError)
+    return finite_vector(value, n, f"{where}.{key}", LayoutError, bound=bound, unit=unit, positive=positive)
+
+
+def _angles(data: dict[str, Any], key: str, where: str) -> np.ndarray:
+    """Roll, pitch, yaw [rad] (default 0), each within ANGLE_BOUND."""
+    return _vector(data, key, 3, where, [0.0, 0.0, 0.0], bound=ANGLE_BOUND, unit="rad")
+
+
+def _number_in(value: object, where: str, bounds: tuple[float, float], unit: str = "") -> float:
+    """A real number in the closed range ``bounds`` (not a bool), else a LayoutError naming ``where``."""
+    lo, hi = bounds
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if not (number and lo <= value <= hi):  # type: ignore[operator]  # NaN fails the comparison
+        raise LayoutError(f"{where} must be a number in [{lo:g}, {hi:g}]{f' [{unit}]' if unit else ''}, "
+                          f"got {show(value)}")
+    return float(value)  # type: ignore[arg-type]
 
 
 def _string(data: dict[str, Any], key: str, where: str, required: bool = True) -> str | None:
@@ -132,8 +159,13 @@ def _arm(data: Any, where: str, folder: Path) -> ArmLayout:
     if not isinstance(exclude, list) or not all(isinstance(x, str) for x in exclude):
         raise LayoutError(f"{where}.environment_exclude_links must be a list of link names")
     locked = data.get("locked_joints", {})
-    if not isinstance(locked, dict) or not all(isinstance(v, int | float) for v in locked.values()):
+    if not isinstance(locked, dict) or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                                               for v in locked.values()):
         raise LayoutError(f"{where}.locked_joints must map joint names to numbers")
+    for joint, value in locked.items():
+        if not abs(value) <= JOINT_BOUND:  # NaN fails too
+            raise LayoutError(f"{where}.locked_joints.{joint} must be a number of magnitude <= {JOINT_BOUND:g} "
+                              f"[rad or m], got {show(value)}")
     mounts = {}
     for key, options, arm in (("gripper", GRIPPER_OPTIONS, "arm_a"), ("camera", CAMERA_OPTIONS, "arm_b")):
         if key not in data:
@@ -154,15 +186,15 @@ def _arm(data: Any, where: str, folder: Path) -> ArmLayout:
         spheres=_resolve(spheres, folder, where) if spheres else None,
         tool_frame=str(_string(data, "tool_frame", where)),
         flange_frame=_string(data, "flange_frame", where, required=False),
-        T_world_base=pose_matrix(_vector(data, "base_xyz", 3, where),
-                                 _vector(data, "base_rpy", 3, where, [0.0, 0.0, 0.0])),
+        T_world_base=pose_matrix(_vector(data, "base_xyz", 3, where), _angles(data, "base_rpy", where)),
         environment_exclude_links=tuple(exclude),
         locked_joints={str(k): float(v) for k, v in locked.items()},
     )
 
 
 def _joint_limits(data: Any, where: str) -> dict[str, dict[str, float]]:
-    """``{joint = {velocity = .., effort = ..}}``: numbers > 0 per joint (docs/scene-layout.md)."""
+    """``{joint = {velocity = .., effort = ..}}``: numbers in JOINT_LIMIT_BOUNDS[key] per joint
+    (docs/scene-layout.md)."""
     if not isinstance(data, dict):
         raise LayoutError(f"{where} must map joint names to tables {{velocity = .., effort = ..}}")
     out = {}
@@ -170,11 +202,8 @@ def _joint_limits(data: Any, where: str) -> dict[str, dict[str, float]]:
         if not isinstance(limits, dict):
             raise LayoutError(f"{where}.{joint} must be a table {{velocity = .., effort = ..}}")
         _check_keys(limits, JOINT_LIMIT_KEYS, f"{where}.{joint}")
-        for key, value in limits.items():
-            number = isinstance(value, int | float) and not isinstance(value, bool)
-            if not (number and math.isfinite(value) and value > 0):
-                raise LayoutError(f"{where}.{joint}.{key} must be a number > 0, got {value!r}")
-        out[str(joint)] = {str(k): float(v) for k, v in limits.items()}
+        out[str(joint)] = {str(key): _number_in(value, f"{where}.{joint}.{key}", JOINT_LIMIT_BOUNDS[key])
+                           for key, value in limits.items()}
     return out
 
 
@@ -206,10 +235,13 @@ def _obstacle(data: Any, k: int) -> Obstacle:
     if kind in OBSTACLE_KEYS:
         _check_keys(data, OBSTACLE_KEYS[kind], f"{where} ({name})")
     if kind == "plane":
-        return Plane(name, _vector(data, "point", 3, where), _vector(data, "normal", 3, where))
+        normal = _vector(data, "normal", 3, where, unit="")
+        if not float(np.linalg.norm(normal)) >= NORMAL_MIN:
+            raise LayoutError(f"{where}.normal must not be (near) zero, got {show(normal.tolist())}")
+        return Plane(name, _vector(data, "point", 3, where), normal)
     if kind == "box":
-        R = rpy_to_matrix(_vector(data, "rpy", 3, where, [0.0, 0.0, 0.0]))
-        return Box(name, _vector(data, "centre", 3, where), _vector(data, "half_extents", 3, where), R)
+        R = rpy_to_matrix(_angles(data, "rpy", where))
+        return Box(name, _vector(data, "centre", 3, where), _vector(data, "half_extents", 3, where, positive=True), R)
     raise LayoutError(f"{where} ({name}): type must be 'plane' or 'box', got {kind!r}")
 
 
@@ -218,15 +250,10 @@ def _object(name: str, data: Any) -> SceneObject:
     if not isinstance(data, dict):
         raise LayoutError(f"{where} must be a table")
     _check_keys(data, OBJECT_KEYS, where)
-    size = _vector(data, "size", 3, where)
-    mass = data.get("mass", 0.1)
-    friction = data.get("friction", 0.8)
-    if np.any(size <= 0):
-        raise LayoutError(f"{where}.size must be > 0")
-    for key, value in (("mass", mass), ("friction", friction)):
-        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-            raise LayoutError(f"{where}.{key} must be a number > 0, got {value!r}")
-    return SceneObject(name, size, _vector(data, "position", 3, where), float(mass), float(friction))
+    size = _vector(data, "size", 3, where, positive=True)
+    mass = _number_in(data.get("mass", 0.1), f"{where}.mass", MASS_BOUNDS, "kg")
+    friction = _number_in(data.get("friction", 0.8), f"{where}.friction", FRICTION_BOUNDS)
+    return SceneObject(name, size, _vector(data, "position", 3, where), mass, friction)
 
 
 # keys a layout may omit, so an override may add them
@@ -274,8 +301,8 @@ def parse_layout(raw: dict[str, Any], folder: Path, source: Path | None = None) 
         if not (isinstance(entry, dict) and isinstance(entry.get("q_a"), list) and isinstance(entry.get("q_b"), list)):
             raise LayoutError(f"{where} needs q_a and q_b as lists of joint values")
         _check_keys(entry, CONFIGURATION_KEYS, where)
-        configurations[name] = (_vector(entry, "q_a", len(entry["q_a"]), where),
-                                _vector(entry, "q_b", len(entry["q_b"]), where))
+        configurations[name] = (_vector(entry, "q_a", len(entry["q_a"]), where, bound=JOINT_BOUND, unit="rad or m"),
+                                _vector(entry, "q_b", len(entry["q_b"]), where, bound=JOINT_BOUND, unit="rad or m"))
     objects = {name: _object(name, o) for name, o in objects_raw.items()}
     grasp, target = _roles(raw.get("roles", {}), objects)
     return SceneLayout(

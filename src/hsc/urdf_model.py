@@ -36,6 +36,7 @@ from hsc.errors import ModelError
 from hsc.extras import require
 from hsc.file_input import MAX_MESH_BYTES, MAX_TEXT_BYTES, check_input, read_text_input
 from hsc.meshes import mesh_links, mujoco_mesh
+from hsc.validation import ANGLE_BOUND, JOINT_BOUND, POSITION_BOUND, finite_vector
 
 if TYPE_CHECKING:
     import mujoco
@@ -95,6 +96,49 @@ class JointInfo:
         return self.type != "continuous"
 
 
+# The bounds of a URDF's quantities (docs/frames-and-units.md, "Input limits"): positions and sizes within
+# POSITION_BOUND [m], angles within ANGLE_BOUND [rad], joint limits within JOINT_BOUND [rad or m], and
+_SPEED_BOUND = 1000.0  # [rad/s or m/s] a <limit velocity>
+_EFFORT_BOUND = 1.0e6  # [N m or N] a <limit effort>
+_MASS_BOUND = 1.0e4  # [kg] a link's mass
+_INERTIA_BOUND = 1.0e4  # [kg m^2] an entry of a link's inertia
+_SCALE_BOUND = 1000.0  # [-] a mesh's scale factor
+# element -> its attributes with (count of numbers, bound, unit, at least zero)
+_BOUNDED = {"origin": {"xyz": (3, POSITION_BOUND, "m", False), "rpy": (3, ANGLE_BOUND, "rad", False)},
+            "axis": {"xyz": (3, POSITION_BOUND, "", False)},
+            "mass": {"value": (1, _MASS_BOUND, "kg", True)},
+            "inertia": {k: (1, _INERTIA_BOUND, "kg m^2", False) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")},
+            # the signs of sizes are checked where the shapes are read (hsc.arm)
+            "box": {"size": (3, POSITION_BOUND, "m", False)},
+            "cylinder": {"radius": (1, POSITION_BOUND, "m", False), "length": (1, POSITION_BOUND, "m", False)},
+            "capsule": {"radius": (1, POSITION_BOUND, "m", False), "length": (1, POSITION_BOUND, "m", False)},
+            "sphere": {"radius": (1, POSITION_BOUND, "m", False)},
+            "mesh": {"scale": (3, _SCALE_BOUND, "", False)}}
+
+
+def _check_quantities(root: ET.Element, where: str) -> None:
+    """ModelError naming the link or joint, the element and the attribute for a number outside its bound
+    (:data:`_BOUNDED`): a finite but absurd origin (1e308 m) would reach the kinematics as nonsense."""
+    for kind in ("link", "joint"):
+        for owner in root.findall(kind):
+            name = owner.get("name", "?")
+            for element in owner.iter():
+                for attribute, (n, bound, unit, nonnegative) in _BOUNDED.get(element.tag, {}).items():
+                    text = element.get(attribute)
+                    if text is None:
+                        continue
+                    what = f"{where} {kind} {name!r} {element.tag} {attribute}"
+                    try:
+                        values = [float(v) for v in text.split()]
+                    except ValueError:
+                        values = None
+                    if values is None or len(values) != n:
+                        raise ModelError(f"{what} must be {n} number{'s' if n > 1 else ''}, got {text!r}")
+                    finite_vector(values, n, what, ModelError, bound=bound, unit=unit)
+                    if nonnegative and min(values) < 0:
+                        raise ModelError(f"{what} must be >= 0{f' [{unit}]' if unit else ''}, got {text!r}")
+
+
 def _limit(element: ET.Element | None, key: str, default: float, where: str) -> float:
     text = None if element is None else element.get(key)
     if text is None:
@@ -105,6 +149,12 @@ def _limit(element: ET.Element | None, key: str, default: float, where: str) -> 
         raise ModelError(f"{where}: limit {key} must be a number, got {text!r}") from exc
     if math.isnan(value):
         raise ModelError(f"{where}: limit {key} is not a number")
+    if key in ("velocity", "effort"):
+        bound = _SPEED_BOUND if key == "velocity" else _EFFORT_BOUND
+        if not 0.0 <= value <= bound:
+            raise ModelError(f"{where}: limit {key} must be in [0, {bound:g}], got {text!r}")
+    elif not abs(value) <= JOINT_BOUND:
+        raise ModelError(f"{where}: limit {key} must be of magnitude <= {JOINT_BOUND:g} [rad or m], got {text!r}")
     return value
 
 
@@ -152,6 +202,7 @@ class UrdfModel:
             raise ModelError(f"malformed URDF {where}: {exc}") from exc
         if root.tag != "robot":
             raise ModelError(f"{where}: root element is <{root.tag}>, expected <robot>")
+        _check_quantities(root, where)
         self._root = root
         self.name = root.get("name") or Path(where).stem
         self.links = tuple(str(link.get("name")) for link in root.findall("link"))

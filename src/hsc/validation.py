@@ -25,6 +25,13 @@ from hsc.errors import HscError, InvalidConfiguration, InvalidParameter
 
 _SHOWN = 60  # [characters] longest value repr in a message
 
+# The bounds of physical quantities in the files hsc reads (layouts, URDFs; docs/frames-and-units.md,
+# "Input limits"): far beyond any cell on a floor, far below where the kinematics' products overflow or
+# lose every digit of a millimetre (1e100 m is finite and meaningless).
+POSITION_BOUND = 100.0  # [m] |coordinate| of a position in the world or a link frame, a size, a joint offset
+ANGLE_BOUND = 4.0 * math.pi  # [rad] |angle| of a roll, pitch or yaw
+JOINT_BOUND = 1000.0  # [rad or m] |joint value| (a configuration, a locked joint, a URDF limit): 159 turns
+
 
 def show(value: object) -> str:
     """``repr(value)`` on one line and at most 60 characters (a huge integer by its digit count)."""
@@ -45,6 +52,8 @@ def _as_float(value: object) -> float:
     text, an integer beyond float range), which every check then refuses."""
     if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "fiu":
         value = value.item()
+    if _complex(value):  # a NumPy complex scalar is a numbers.Complex, not Real: refused below anyway
+        return math.nan
     if not is_real(value):
         return math.nan
     try:
@@ -99,10 +108,19 @@ def require_range(owner: str, name: str, value: object, lo: float, hi: float) ->
 
 
 # --------------------------------------------------------------------------- vectors and matrices
+def _complex(value: object) -> bool:
+    """A NumPy array or scalar of complex numbers (NumPy would keep the real part with a warning)."""
+    dtype = getattr(value, "dtype", None)
+    return dtype is not None and getattr(dtype, "kind", "") == "c"
+
+
 def finite_vector(value: object, size: int, what: str, error: type[HscError] = InvalidConfiguration, *,
-                  bound: float = math.inf, positive: bool = False) -> np.ndarray:
+                  bound: float = math.inf, positive: bool = False, unit: str = "") -> np.ndarray:
     """``value`` as a new float (size,) array of finite entries (each |entry| <= ``bound``; each
-    > 0 with ``positive``), else ``error`` naming ``what`` and what is wrong (numbers, shape, entries)."""
+    > 0 with ``positive``), else ``error`` naming ``what`` and what is wrong (numbers, shape, entries).
+    Complex numbers are refused (not cut to their real part)."""
+    if _complex(value):
+        raise error(f"{what} must be {size} real numbers, got complex {show(value)}")
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
@@ -114,9 +132,9 @@ def finite_vector(value: object, size: int, what: str, error: type[HscError] = I
     if not math.isfinite(sum(entries)) and not all(map(math.isfinite, entries)):
         raise error(f"{what} has non-finite entries: {show(value)}")
     if bound < math.inf and entries and max(map(abs, entries)) > bound:
-        raise error(f"{what} must be {size} finite numbers of magnitude <= {bound:g}, got {show(value)}")
+        raise error(f"{what} must be {size} finite numbers of magnitude <= {bound:g}{_in(unit)}, got {show(value)}")
     if positive and min(entries, default=1.0) <= 0.0:
-        raise error(f"{what} must be {size} finite numbers > 0, got {show(value)}")
+        raise error(f"{what} must be {size} finite numbers > 0{_in(unit)}, got {show(value)}")
     return array
 
 
@@ -124,7 +142,7 @@ def finite_matrix(value: object, rows: int | None, cols: int | None, what: str,
                   error: type[HscError] = InvalidConfiguration) -> np.ndarray:
     """``value`` as a new finite float (rows, cols) array; None leaves that dimension free."""
     try:
-        array = np.array(value, dtype=float)
+        array = None if _complex(value) else np.array(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
         array = None
     if array is None or array.ndim != 2 or (rows is not None and array.shape[0] != rows) or (
@@ -158,5 +176,6 @@ def rotation_matrix(R: object, what: str, error: type[HscError] = InvalidConfigu
     return M
 
 
-__all__ = ["finite_matrix", "finite_number", "finite_vector", "is_real", "nonnegative_number", "positive_number",
-           "require_nonnegative", "require_positive", "require_range", "rigid_transform", "rotation_matrix", "show"]
+__all__ = ["ANGLE_BOUND", "JOINT_BOUND", "POSITION_BOUND", "finite_matrix", "finite_number", "finite_vector",
+           "is_real", "nonnegative_number", "positive_number", "require_nonnegative", "require_positive",
+           "require_range", "rigid_transform", "rotation_matrix", "show"]

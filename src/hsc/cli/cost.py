@@ -8,6 +8,7 @@ import json
 import numpy as np
 
 from hsc.cli.common import PARAMS_HELP, floats
+from hsc.errors import HscError
 from hsc.param_sets import resolve_params
 from hsc.system import paper_system
 
@@ -38,12 +39,18 @@ def run(args: argparse.Namespace) -> int:
         q_b = system.arm_b.check_q(args.q_b, "--q-b")
     e = system.cost.evaluate_q(q_a, q_b)
     if args.json:
-        print(json.dumps({
+        data = {
             "configuration": args.config, "param_set": param_set, "q_a": q_a.tolist(), "q_b": q_b.tolist(),
             "H": e.value,
             "terms": e.terms, "margins": e.margins, "violated": e.violated,
             "grad_a": e.grad_a.tolist(), "grad_b": e.grad_b.tolist(),
-        }, indent=2))
+        }
+        try:  # strict JSON: Infinity and NaN are not JSON (the bounded inputs keep every number finite)
+            text = json.dumps(data, indent=2, allow_nan=False)
+        except ValueError:
+            raise HscError("the cost breakdown has a non-finite number at this configuration; no JSON "
+                           "written") from None
+        print(text)
         return 0
     print(f"scene {system.layout.name if system.layout else '?'}, configuration {args.config!r}, "
           f"parameters {param_set}")

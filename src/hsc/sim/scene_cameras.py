@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from hsc.errors import LayoutError
-from hsc.validation import finite_vector
+from hsc.validation import POSITION_BOUND, finite_vector
 
 __all__ = ["SceneCamera", "add_scene_cameras", "scene_cameras"]
 
@@ -72,8 +72,8 @@ def scene_cameras(raw: dict[str, Any]) -> dict[str, SceneCamera]:
         unknown = sorted(set(t) - {"position", "look_at", "hfov", "width", "height"})
         if unknown:
             raise LayoutError(f"{where}: unknown key(s) {', '.join(unknown)}")
-        position = finite_vector(t.get("position"), 3, f"{where}.position [m]", LayoutError)
-        look_at = finite_vector(t.get("look_at"), 3, f"{where}.look_at [m]", LayoutError)
+        position = finite_vector(t.get("position"), 3, f"{where}.position [m]", LayoutError, bound=POSITION_BOUND)
+        look_at = finite_vector(t.get("look_at"), 3, f"{where}.look_at [m]", LayoutError, bound=POSITION_BOUND)
         direction = look_at - position
         if np.linalg.norm(direction) < 1e-6 or np.linalg.norm(direction[:2]) < 1e-6 * np.linalg.norm(direction):
             raise LayoutError(f"{where}: look_at must differ from position and not be straight below or above it")
