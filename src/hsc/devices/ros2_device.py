@@ -6,9 +6,12 @@ wrench. Topics (every name a parameter; frame M = the device's workspace frame, 
 
 - in: ``geometry_msgs/TwistStamped`` on ``twist_topic`` (default ``/master/twist``): u_m =
   [linear [m/s], angular [rad/s]] in M. It is the liveness signal: the sample's age is the age of
-  the newest twist. A twist with a non-finite entry is dropped (counted, :attr:`rejection` says
-  why), so a driver that keeps sending NaN ages out and the loop zeroes u_m and the cue. When
-  ``frame_id`` is set, a twist whose header names another frame is dropped too (no TF here).
+  the newest twist. A twist with a non-finite entry, or one beyond the controller's own bound
+  (:data:`hsc.control.guard.INPUT_BOUND`, 1e6 m/s or rad/s, which the controller would refuse and
+  end the run), is dropped: counted (:attr:`rejected_count`), flagged (:attr:`dropping`), logged
+  at most once a second (:mod:`hsc.devices.drops`), :attr:`rejection` says why. A driver that
+  keeps sending such twists ages out and the loop zeroes u_m and the cue, as for a silent one.
+  When ``frame_id`` is set, a twist whose header names another frame is dropped too (no TF here).
 - in: ``sensor_msgs/Joy`` on ``buttons_topic`` (default ``/master/buttons``): ``buttons[clutch_button]``
   (default 0) non-zero = the operator holds the clutch, ``buttons[gripper_button]`` (default 1)
   non-zero = close the gripper. Until a Joy message arrives both are released; a message too
@@ -26,6 +29,7 @@ wrench. Topics (every name a parameter; frame M = the device's workspace frame, 
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -33,8 +37,10 @@ from typing import Any
 
 import numpy as np
 
+from hsc.control.guard import INPUT_BOUND
 from hsc.devices.backends import DeviceContext, keyword_options
 from hsc.devices.base import DeviceSample
+from hsc.devices.drops import Drops
 from hsc.devices.profiles import DeviceProfile
 from hsc.devices.saturation import saturate_wrench
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
@@ -44,6 +50,16 @@ from hsc.validation import nonnegative_number
 __all__ = ["Ros2Device"]
 
 _ZERO6 = np.zeros(6)
+_LOG = logging.getLogger(__name__)
+
+
+def _beyond(values: list[float]) -> str | None:
+    """Why these twist or pose entries may not reach the controller, or None."""
+    if not all(abs(v) <= INPUT_BOUND for v in values):  # NaN fails the comparison too
+        if not all(map(math.isfinite, values)):
+            return f"has non-finite entries {values}"
+        return f"has entries beyond the controller's bound of {INPUT_BOUND:g} {values}"
+    return None
 
 
 class Ros2Device:
@@ -81,8 +97,7 @@ class Ros2Device:
         self._sample: DeviceSample | None = None
         self._buttons = (False, False)  # (clutch, gripper)
         self._pose = (np.zeros(3), np.eye(3))
-        self._rejected: str | None = None
-        self.rejected_count = 0
+        self.drops = Drops(_LOG, clock)
         self._locks: np.ndarray | None = None
         self.last_wrench = np.zeros(6)  # [N, N m] in M, as last published (after saturation)
         self._pubs: dict[str, Any] = {}
@@ -136,8 +151,17 @@ class Ros2Device:
 
     # -- samples in
     def _reject(self, why: str) -> None:
-        self.rejected_count += 1
-        self._rejected = why
+        self.drops.drop(why)
+
+    @property
+    def rejected_count(self) -> int:
+        """Messages dropped since the start (twists, buttons, poses)."""
+        return self.drops.count
+
+    @property
+    def dropping(self) -> bool:
+        """Whether the newest twist was dropped (the status flag; a good twist clears it)."""
+        return self.drops.dropping
 
     def _on_twist(self, msg: Any) -> None:
         arrived = self._clock()
@@ -147,10 +171,13 @@ class Ros2Device:
                          f"{self.frame_id!r} (dropped)")
             return
         lin, ang = msg.twist.linear, msg.twist.angular
-        u = np.array([lin.x, lin.y, lin.z, ang.x, ang.y, ang.z], dtype=float)
-        if not math.isfinite(float(np.sum(u))):
-            self._reject(f"haptic device: twist on {self.twist_topic} has non-finite entries {u.tolist()} (dropped)")
+        values = [float(lin.x), float(lin.y), float(lin.z), float(ang.x), float(ang.y), float(ang.z)]
+        why = _beyond(values)
+        if why is not None:
+            self._reject(f"haptic device: twist on {self.twist_topic} {why} (dropped)")
             return
+        self.drops.accept()
+        u = np.array(values)
         clutch, gripper = self._buttons
         position, rotation = self._pose
         self._sample = DeviceSample(arrived, u, position, rotation, clutch=clutch, gripper=gripper,
@@ -167,11 +194,13 @@ class Ros2Device:
 
     def _on_pose(self, msg: Any) -> None:
         p, o = msg.pose.position, msg.pose.orientation
-        position = np.array([p.x, p.y, p.z], dtype=float)
+        values = [float(p.x), float(p.y), float(p.z)]
         rotation = quaternion_matrix(o.x, o.y, o.z, o.w)
-        if rotation is None or not math.isfinite(float(np.sum(position))):
-            self._reject(f"haptic device: pose on {self.pose_topic} is not finite or has a zero quaternion (dropped)")
+        if rotation is None or _beyond(values) is not None:
+            self._reject(f"haptic device: pose on {self.pose_topic} is not finite, beyond {INPUT_BOUND:g} m or has "
+                         "a zero quaternion (dropped)")
             return
+        position = np.array(values)
         self._pose = (position, rotation)
 
     def read(self) -> DeviceSample:
@@ -188,7 +217,7 @@ class Ros2Device:
     @property
     def rejection(self) -> str | None:
         """Why the last dropped message was dropped, or None."""
-        return self._rejected
+        return self.drops.last
 
     # -- outputs
     def _publish_wrench(self, f: np.ndarray) -> None:

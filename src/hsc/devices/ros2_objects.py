@@ -12,13 +12,17 @@
   sample's age includes it.
 
 There is no TF lookup: a point (or pose) whose header names a frame other than ``world_frame`` (default
-``world``; empty accepts any) is dropped, as is one with a non-finite coordinate (counted;
-:attr:`rejection` says why). The sample's age is that of the older of the two points, so the
-loop's timeout notices when either stream stops.
+``world``; empty accepts any) is dropped, as is one with a non-finite coordinate or one beyond the
+controller's own bound (:data:`hsc.control.guard.INPUT_BOUND`, 1e6 m; the controller would refuse
+it and end the run): counted (:attr:`rejected_count`), flagged (:attr:`dropping`), logged at most
+once a second (:mod:`hsc.devices.drops`), :attr:`rejection` says why. The sample's age is that of
+the older of the two points, so the loop's timeout notices when either stream stops or sends only
+bad points.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -26,12 +30,16 @@ from typing import Any
 
 import numpy as np
 
+from hsc.control.guard import INPUT_BOUND
 from hsc.devices.base import ObjectSample
+from hsc.devices.drops import Drops
 from hsc.errors import DeviceLost, DeviceUnavailable
 from hsc.ros2.node import RosNode, qos_state, quaternion_matrix
 from hsc.validation import nonnegative_number
 
 __all__ = ["Ros2Objects"]
+
+_LOG = logging.getLogger(__name__)
 
 
 class Ros2Objects:
@@ -57,8 +65,7 @@ class Ros2Objects:
         self._object: tuple[float, np.ndarray] | None = None  # (arrival [s], (3,) [m] W)
         self._target: tuple[float, np.ndarray] | None = None
         self._held = False
-        self._rejected: str | None = None
-        self.rejected_count = 0
+        self.drops = Drops(_LOG, clock)
         self._subs: list[Any] = []
 
     def open(self) -> None:
@@ -111,15 +118,16 @@ class Ros2Objects:
         arrived = self._clock()
         frame = msg.header.frame_id
         if self.world_frame and frame and frame != self.world_frame:
-            self.rejected_count += 1
-            self._rejected = f"objects: point on {topic} in frame {frame!r}, expected {self.world_frame!r} (dropped)"
+            self.drops.drop(f"objects: point on {topic} in frame {frame!r}, expected {self.world_frame!r} (dropped)")
             return None
-        p = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=float)
-        if not math.isfinite(float(np.sum(p))):
-            self.rejected_count += 1
-            self._rejected = f"objects: point on {topic} has non-finite coordinates {p.tolist()} (dropped)"
+        values = [float(msg.point.x), float(msg.point.y), float(msg.point.z)]
+        if not all(abs(v) <= INPUT_BOUND for v in values):  # NaN fails the comparison too
+            kind = "non-finite coordinates" if not all(map(math.isfinite, values)) else \
+                f"coordinates beyond the controller's bound of {INPUT_BOUND:g} m"
+            self.drops.drop(f"objects: point on {topic} has {kind} {values} (dropped)")
             return None
-        return arrived, p
+        self.drops.accept()
+        return arrived, np.array(values)
 
     def _on_object(self, msg: Any) -> None:
         point = self._point(msg, self.object_topic)
@@ -138,14 +146,12 @@ class Ros2Objects:
         arrived, topic = self._clock(), str(self.orientation_topic)
         frame = msg.header.frame_id
         if self.world_frame and frame and frame != self.world_frame:
-            self.rejected_count += 1
-            self._rejected = f"objects: pose on {topic} in frame {frame!r}, expected {self.world_frame!r} (dropped)"
+            self.drops.drop(f"objects: pose on {topic} in frame {frame!r}, expected {self.world_frame!r} (dropped)")
             return
         o = msg.pose.orientation
         R = quaternion_matrix(o.x, o.y, o.z, o.w)
         if R is None:
-            self.rejected_count += 1
-            self._rejected = f"objects: pose on {topic} has a zero or non-finite quaternion (dropped)"
+            self.drops.drop(f"objects: pose on {topic} has a zero or non-finite quaternion (dropped)")
             return
         self._orientation = (arrived, R)
 
@@ -169,4 +175,15 @@ class Ros2Objects:
 
     @property
     def rejection(self) -> str | None:
-        return self._rejected
+        """Why the last dropped message was dropped, or None."""
+        return self.drops.last
+
+    @property
+    def rejected_count(self) -> int:
+        """Messages dropped since the start."""
+        return self.drops.count
+
+    @property
+    def dropping(self) -> bool:
+        """Whether the newest point was dropped (the status flag; a good point clears it)."""
+        return self.drops.dropping

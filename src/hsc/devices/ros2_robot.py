@@ -26,8 +26,12 @@ Bad input never reaches the robot. A joint-state message without any of the arm'
 ignored (another broadcaster on the same topic, say). One that does not fit the arm (some of its
 joints missing, a repeated name, arrays of the wrong length) is a configuration error: :meth:`read` raises
 :class:`hsc.errors.DeviceError` naming the topic and the joints while the newest message is such
-a one. A message with a non-finite position is dropped and counted (:attr:`rejection` says why):
-the last good sample ages, so a robot that keeps sending NaN is stopped by the loop's timeout.
+a one. A message with a non-finite position, or one beyond the bound the arm model itself enforces
+(:data:`hsc.validation.JOINT_BOUND`, 1000 rad or m, which would end the run), is dropped: counted
+(:attr:`rejected_count`), flagged (:attr:`dropping`), logged at most once a second
+(:mod:`hsc.devices.drops`), :attr:`rejection` says why. The last good sample ages, so a robot that
+keeps sending such states is stopped by the loop's timeout. Velocities that are not finite or
+beyond :data:`hsc.control.guard.INPUT_BOUND` are not reported (``velocity`` None).
 A command that is not n finite numbers publishes zeros and raises
 :class:`hsc.errors.InvalidConfiguration`. Commands are clipped to the model's joint speed limits
 ``Arm.qdot_max`` [rad/s] as a last guard (the controller already respects them).
@@ -38,6 +42,7 @@ header stamp (sender's clock) is kept as ``header_stamp``.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -46,14 +51,18 @@ from typing import Any
 import numpy as np
 
 from hsc.control.command_horizon import DEFAULT_HORIZON, HorizonTrajectory, TrajectoryPoints
+from hsc.control.guard import INPUT_BOUND
 from hsc.devices.base import JointSample
+from hsc.devices.drops import Drops
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
 from hsc.ros2.node import RosNode, qos_command, qos_state, stamp_seconds
-from hsc.validation import nonnegative_number
+from hsc.validation import JOINT_BOUND, nonnegative_number
 
 __all__ = ["COMMAND_OUTS", "Ros2Robot"]
 
 COMMAND_OUTS = ("velocity", "trajectory")  # command_out: forward velocity controller, joint_trajectory_controller
+
+_LOG = logging.getLogger(__name__)
 
 FINAL_COMMAND_GRACE = 0.05  # [s] close() waits this long after the final zero command
 
@@ -115,8 +124,7 @@ class Ros2Robot:
         self._own_node = node is None
         self._sample: JointSample | None = None
         self._fatal: str | None = None  # the newest message does not fit the arm (read() raises it)
-        self._rejected: str | None = None  # why the last dropped message was dropped
-        self.rejected_count = 0
+        self.drops = Drops(_LOG, clock)  # dropped messages: count, why the last, the flag, the log line
         self.foreign_count = 0  # messages without any of this arm's joints (ignored)
         self._index_cache: tuple[tuple[str, ...], np.ndarray | None, str | None] = ((), None, None)
         self._pub: Any = None
@@ -232,17 +240,19 @@ class Ros2Robot:
                 q = position[index]
                 qdot = velocity[index] if velocity.size else None
                 self._fatal = None
-                if not math.isfinite(float(np.sum(q))):
-                    self.rejected_count += 1
-                    self._rejected = (f"{self.name}: joint state on {self.state_topic} has non-finite positions "
-                                      f"{q.tolist()} (dropped)")
+                if not np.all(np.abs(q) <= JOINT_BOUND):  # NaN fails the comparison too
+                    kind = ("non-finite positions" if not np.all(np.isfinite(q))
+                            else f"positions beyond {JOINT_BOUND:g} rad or m")
+                    self.drops.drop(f"{self.name}: joint state on {self.state_topic} has {kind} {q.tolist()} "
+                                    "(dropped)")
                     return
-                if qdot is not None and not math.isfinite(float(np.sum(qdot))):
+                if qdot is not None and not np.all(np.abs(qdot) <= INPUT_BOUND):
                     qdot = None  # positions are usable; velocities are not reported then
+                self.drops.accept()
                 self._sample = JointSample(arrived, q, qdot, stamp_seconds(msg.header.stamp))
                 return
-        self.rejected_count += 1
-        self._rejected = self._fatal = error
+        self.drops.drop(error)
+        self._fatal = error
 
     def read(self) -> JointSample:
         """The newest valid joint state (chain order). Raises DeviceError while the newest message
@@ -261,7 +271,17 @@ class Ros2Robot:
     @property
     def rejection(self) -> str | None:
         """Why the last dropped joint-state message was dropped, or None."""
-        return self._rejected
+        return self.drops.last
+
+    @property
+    def rejected_count(self) -> int:
+        """Joint-state messages dropped since the start."""
+        return self.drops.count
+
+    @property
+    def dropping(self) -> bool:
+        """Whether the newest joint state of this arm was dropped (the status flag)."""
+        return self.drops.dropping
 
     # -- commands out
     def trajectory_speed_caps(self) -> np.ndarray | None:
