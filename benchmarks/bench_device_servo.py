@@ -63,7 +63,7 @@ def one_run(library: Path, tmp: Path, seconds: float, realtime: bool, index: int
     env = {**os.environ, "HSC_STANDIN_FD_LOG": str(log)}
     command = [sys.executable, "-m", "hsc.cli", "run", "--robot", "sim", "--device", "forcedimension",
                "--condition", "SHR", "--duration", f"{seconds:g}", "--device-option", f"sdk_library={library}",
-               "--robot-timeout", "1",  # the servo is measured: a slow start on a loaded machine must not end the run
+               "--robot-timeout", "5",  # the servo is measured: a slow start on a loaded machine must not end the run
                "--device-option", f"realtime={'true' if realtime else 'false'}"]
     result = subprocess.run(command, capture_output=True, text=True, env=env)
     if result.returncode != 0:

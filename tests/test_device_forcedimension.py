@@ -619,7 +619,7 @@ def test_hsc_run_serves_the_standin_through_the_native_servo(sdk_folder, tmp_pat
     config.write_text(f'[device]\nsdk_library = "{sdk_folder[1]}"\nclutch_button = 1\n')
     env = {**os.environ, "HSC_STANDIN_FD_LOG": str(log)}
     command = [sys.executable, "-m", "hsc.cli", "run", "--robot", "sim", "--device", "forcedimension",
-               "--condition", "SHR", "--ros2-config", str(config), "--robot-timeout", "1"]  # a slow start under load
+               "--condition", "SHR", "--ros2-config", str(config), "--robot-timeout", "5"]  # a slow start under load
     result = subprocess.run([*command, "--duration", "2", "--device-option", "gripper_button=0"],
                             capture_output=True, text=True, env=env, timeout=300)
     assert result.returncode == 0, result.stderr
