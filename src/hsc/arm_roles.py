@@ -84,8 +84,9 @@ def roles_problem(arm: Arm) -> str | None:
 
 
 def require_role(arm: Arm, role: str, where: str = "", *, reach: bool = True) -> None:
-    """LayoutError ``<where>: arm <name> <reason>`` when ``arm`` cannot be arm ``role``."""
+    """LayoutError ``<where>: [arm <name>] <reason>`` when ``arm`` cannot be arm ``role``."""
     why = role_problem(arm, role, reach=reach)
     if why is not None:
         prefix = f"{where}: " if where else ""
-        raise LayoutError(f"{prefix}arm {arm.name!r} {why}")
+        named = "" if arm.name == role else f"arm {arm.name!r} "  # hsc layout init names its arms A and B
+        raise LayoutError(f"{prefix}{named}{why}")

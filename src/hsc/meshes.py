@@ -1,10 +1,11 @@
 """A URDF's mesh files in what MuJoCo and the sphere fitter read: converted once, cached by content.
 
-MuJoCo reads STL, OBJ and its own MSH natively; those files are used as they are (the paper's
-Viper meshes are STL: nothing about them changes). Every other format trimesh reads (Collada DAE
-through pycollada, PLY, OFF, glTF/GLB, 3MF, ...) is converted once into a binary STL of the whole
-file's triangles in the mesh's own frame, metres (:func:`mujoco_mesh`); the sphere fitter reads the
-geometry MuJoCo compiled from it (:mod:`hsc.urdf_model`), so both see the same triangles.
+MuJoCo reads binary STL (up to 200 000 triangles), OBJ and its own MSH natively; those files are
+used as they are, not a byte changed. An ASCII STL (MuJoCo reads binary only), a larger one and
+every other format trimesh reads (Collada DAE through pycollada, PLY, OFF, glTF/GLB, ...) are
+converted once into a binary STL (an OBJ above 200 000 triangles) of the whole file's triangles in
+the mesh's own frame, metres (:func:`mujoco_mesh`); the sphere fitter reads the geometry MuJoCo
+compiled from it (:mod:`hsc.urdf_model`), so both see the same triangles.
 
 **Collada units and up axis.** A DAE's ``<asset><unit meter="s"/>`` says how many metres one unit
 is: the vertices are multiplied by ``s`` (no ``<unit>``: 1, the format's default), as RViz does.
@@ -46,10 +47,12 @@ import numpy as np
 from hsc.errors import ModelError
 
 __all__ = ["CONVERSION", "NATIVE_FORMATS", "UP_AXES", "ColladaAsset", "cache_dir", "collada_asset",
-           "convertible_formats", "mesh_links", "mujoco_mesh", "read_triangles"]
+           "compile_hint", "convertible_formats", "mesh_links", "mujoco_mesh", "read_triangles"]
 
 CONVERSION = "hsc-mesh-1"  # the version of the conversion rule (part of every cache key)
-NATIVE_FORMATS = (".stl", ".obj", ".msh")  # what MuJoCo reads itself: used as they are
+NATIVE_FORMATS = (".stl", ".obj", ".msh")  # what MuJoCo reads itself: used as they are (STL: binary)
+STL_MAX_FACES = 200_000  # MuJoCo's STL reader's limit
+_SOURCES: dict[str, str] = {}  # converted file -> the URDF's file it was made from (for error lines)
 UP_AXES = ("X_UP", "Y_UP", "Z_UP")
 
 
@@ -146,6 +149,33 @@ def _binary_stl(vertices: np.ndarray, faces: np.ndarray) -> bytes:
     return b"hsc mesh".ljust(80, b" ") + struct.pack("<I", len(faces)) + records.tobytes()
 
 
+def _obj(vertices: np.ndarray, faces: np.ndarray) -> bytes:
+    lines = ["# hsc mesh"] + [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    return ("\n".join(lines) + "\n").encode()
+
+
+def _stl_kind(path: Path, where: str) -> str:
+    """"binary" (a binary STL MuJoCo reads: its size is 84 + 50 bytes per triangle, 1 to
+    STL_MAX_FACES of them), "convert" (ASCII STL, or a binary one with more triangles), else
+    ModelError."""
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as f:
+            head = f.read(84)
+    except OSError as exc:
+        raise ModelError(f"{where}: cannot read it: {exc.strerror or exc}") from None
+    if len(head) == 84:
+        count = struct.unpack("<I", head[80:84])[0]
+        if size == 84 + 50 * count:
+            if count == 0:
+                raise ModelError(f"{where}: no triangles in it")
+            return "binary" if count <= STL_MAX_FACES else "convert"
+    if head.lstrip()[:5].lower() == b"solid":
+        return "convert"  # ASCII STL: MuJoCo reads binary only
+    raise ModelError(f"{where}: not an STL file (neither binary, {size} bytes, nor ASCII)")
+
+
 def mujoco_mesh(path: Path, where: str) -> Path:
     """The file MuJoCo reads for the URDF mesh file ``path``: itself for STL/OBJ/MSH, else the cached
     conversion (module docstring). ``where`` (URDF and link) starts every error line."""
@@ -153,9 +183,13 @@ def mujoco_mesh(path: Path, where: str) -> Path:
     where = f"{where}: mesh {path}"
     if not path.is_file():
         raise ModelError(f"{where}: no such file")
-    if suffix in NATIVE_FORMATS:
+    if suffix == ".stl":
+        kind = _stl_kind(path, where)
+        if kind == "binary":
+            return path  # as it is: not a byte changes
+    elif suffix in NATIVE_FORMATS:
         return path
-    if suffix not in convertible_formats():
+    elif suffix not in convertible_formats():
         known = ", ".join((*NATIVE_FORMATS, *convertible_formats()))
         raise ModelError(f"{where}: unknown mesh format {suffix or '(no suffix)'!r} (hsc reads {known})")
     try:
@@ -163,19 +197,39 @@ def mujoco_mesh(path: Path, where: str) -> Path:
     except OSError as exc:
         raise ModelError(f"{where}: cannot read it: {exc.strerror or exc}") from None
     folder = cache_dir()
-    target = folder / f"{digest.hexdigest()}.stl"
-    if target.is_file():
-        return target
+    for cached in (folder / f"{digest.hexdigest()}.stl", folder / f"{digest.hexdigest()}.obj"):
+        if cached.is_file():
+            _SOURCES[str(cached)] = str(path)
+            return cached
     vertices, faces = read_triangles(path, where)
+    # MuJoCo's STL reader takes at most STL_MAX_FACES triangles: a finer mesh goes to OBJ
+    target = folder / f"{digest.hexdigest()}.{'stl' if len(faces) <= STL_MAX_FACES else 'obj'}"
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        fd, temporary = tempfile.mkstemp(dir=folder, prefix=".part-", suffix=".stl")
+        fd, temporary = tempfile.mkstemp(dir=folder, prefix=".part-", suffix=target.suffix)
         with os.fdopen(fd, "wb") as out:
-            out.write(_binary_stl(vertices, faces))
+            out.write(_binary_stl(vertices, faces) if target.suffix == ".stl" else _obj(vertices, faces))
         os.replace(temporary, target)
     except OSError as exc:
         raise ModelError(f"{where}: cannot write its conversion into {folder}: {exc.strerror or exc}") from None
+    _SOURCES[str(target)] = str(path)
     return target
+
+
+def compile_hint(spec: object, message: str) -> str:
+    """For a MuJoCo compile error naming a mesh element (``Element name 'X'``): `` (mesh <file> of
+    link '<link>')`` with the URDF's own file (not its conversion), else empty."""
+    import re
+
+    found = re.search(r"Element name '([^']*)'", message)
+    if not found:
+        return ""
+    name = found.group(1)
+    files = {str(getattr(m, "name", "")): str(getattr(m, "file", "")) for m in getattr(spec, "meshes", ())}
+    if name not in files:
+        return ""
+    source = _SOURCES.get(files[name], files[name])
+    return f" (mesh {source} of link {mesh_links(spec).get(name, '?')!r})"
 
 
 def mesh_links(spec: object) -> dict[str, str]:

@@ -35,7 +35,7 @@ import numpy as np
 from hsc.errors import ModelError
 from hsc.extras import require
 from hsc.file_input import MAX_MESH_BYTES, MAX_TEXT_BYTES, check_input, read_text_input
-from hsc.meshes import mesh_links, mujoco_mesh
+from hsc.meshes import compile_hint, mesh_links, mujoco_mesh
 from hsc.validation import ANGLE_BOUND, JOINT_BOUND, POSITION_BOUND, finite_vector
 
 if TYPE_CHECKING:
@@ -293,7 +293,8 @@ class UrdfModel:
         try:
             return spec.compile()
         except Exception as exc:
-            raise ModelError(f"MuJoCo cannot compile URDF {self.where}: {_one_line(exc)}") from exc
+            hint = compile_hint(spec, str(exc))  # the mesh's file and link when MuJoCo names a mesh
+            raise ModelError(f"MuJoCo cannot compile URDF {self.where}: {_one_line(exc)}{hint}") from exc
 
     def link_shapes(self) -> dict[str, list[Shape]]:
         """Collision shapes of every link (link frame), links in body order, empty lists included."""
