@@ -414,30 +414,40 @@ def _reduce_to_tool_chain(model: pin.Model, tool_frame: str, locked: dict[str, f
         if not math.isfinite(value):
             raise ModelError(f"{where}: locked value of {name!r} is not finite")
         q_ref[model.idx_qs[j]] = value
-    # Pinocchio finds a locked joint's frame by its name alone: a link of the same name (the SO-100's
-    # joint and link "gripper") stops it, so such joints carry a marked name while the model is reduced
-    shared = {j: model.names[j] for j in to_lock if sum(f.name == model.names[j] for f in model.frames) > 1}
-    _rename_joints(model, {j: f"{name}#locked" for j, name in shared.items()})
+    # Pinocchio's reduction finds frames by their names alone: a name a link shares with a joint (the
+    # SO-100's joint and link "gripper") stops it, so such frames carry a marked name meanwhile
+    marked = _mark_shared_names(model)
     reduced = pin.buildReducedModel(model, to_lock, q_ref)
-    _rename_frames(reduced, {f"{name}#locked": name for name in shared.values()})
+    _unmark_names(reduced, marked)
     return reduced
 
 
-def _rename_joints(model: pin.Model, names: dict[int, str]) -> None:
-    """Joint ``j`` and its joint frame renamed ``names[j]`` (in place)."""
-    for j, name in names.items():
-        for i, frame in enumerate(model.frames):
-            if frame.type == pin.FrameType.JOINT and frame.name == model.names[j]:
-                frame.name = name
-                model.frames[i] = frame
-        model.names[j] = name
-
-
-def _rename_frames(model: pin.Model, names: dict[str, str]) -> None:
+def _mark_shared_names(model: pin.Model) -> dict[str, str]:
+    """Every frame that is not a link's and shares its name with another frame renamed ``<name>#<type>``
+    (a joint frame's joint too), in place; returns marked name -> name."""
+    counts: dict[str, int] = {}
+    for frame in model.frames:
+        counts[frame.name] = counts.get(frame.name, 0) + 1
+    marked: dict[str, str] = {}
     for i, frame in enumerate(model.frames):
-        if frame.name in names:
-            frame.name = names[frame.name]
+        if counts[frame.name] > 1 and frame.type != pin.FrameType.BODY:
+            name = f"{frame.name}#{str(frame.type).rsplit('.', 1)[-1].lower()}"
+            marked[name] = frame.name
+            if frame.type == pin.FrameType.JOINT and model.names[frame.parentJoint] == frame.name:
+                model.names[frame.parentJoint] = name
+            frame.name = name
             model.frames[i] = frame
+    return marked
+
+
+def _unmark_names(model: pin.Model, marked: dict[str, str]) -> None:
+    for i, frame in enumerate(model.frames):
+        if frame.name in marked:
+            frame.name = marked[frame.name]
+            model.frames[i] = frame
+    for j in range(model.njoints):
+        if model.names[j] in marked:
+            model.names[j] = marked[model.names[j]]
 
 
 def _continuous_as_revolute(urdf: UrdfModel) -> tuple[str, tuple[str, ...]]:
