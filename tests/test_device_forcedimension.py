@@ -630,3 +630,23 @@ def test_hsc_run_serves_the_standin_through_the_native_servo(sdk_folder, tmp_pat
                           "--device-option", "profile=auto"], capture_output=True, text=True, env=env, timeout=300)
     assert bad.returncode == 2 and "profile auto" in bad.stderr and "Traceback" not in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_a_servo_refused_real_time_scheduling_says_so(sdk_folder):
+    """Without the privilege (no CAP_SYS_NICE, an rtprio limit of 0) the servo runs with normal
+    scheduling, device.realtime is False and one line says what to give the user."""
+    import shutil
+
+    if shutil.which("setpriv") is None or not sys.platform.startswith("linux"):
+        pytest.skip("setpriv is not available")
+    code = ("import sys; from hsc.devices.forcedimension import ForceDimensionDevice; lines = [];"
+            f"d = ForceDimensionDevice(sdk_library={str(sdk_folder[1])!r}, on_status=lines.append); d.open();"
+            "r = d.realtime; d.close(); print(r, len(lines), lines[0] if lines else '')")
+    result = subprocess.run(["setpriv", "--bounding-set", "-sys_nice", "--inh-caps", "-sys_nice", "--", "bash", "-c",
+                             f'ulimit -r 0 && exec "{sys.executable}" -c "$0"', code],
+                            capture_output=True, text=True, timeout=120)
+    if result.returncode != 0 and "setpriv" in result.stderr:
+        pytest.skip(f"setpriv cannot drop the capability here ({result.stderr.strip()})")
+    assert result.returncode == 0, result.stderr
+    realtime, count, line = result.stdout.strip().split(" ", 2)
+    assert realtime == "False" and count == "1" and "without real-time scheduling" in line

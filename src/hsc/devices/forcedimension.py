@@ -270,6 +270,10 @@ class ForceDimensionDevice:
             raise
         self._servo = servo
         self.realtime = servo.realtime
+        if self.want_realtime and not self.realtime:
+            self._on_status(f"the Force Dimension {self.name}'s servo runs without real-time scheduling (not "
+                            "permitted): give the user an rtprio limit or CAP_SYS_NICE for a steady 1 kHz "
+                            "(docs/devices.md)")
         self._status = None
         self._report_status(servo.read())
 
