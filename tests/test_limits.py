@@ -590,3 +590,31 @@ def test_the_controller_status_carries_each_limiters_flags(study_system):
                 if flag:
                     seen.add(bit)
     assert {ControlStatus.A_ACCELERATION_LIMITED, ControlStatus.A_JERK_LIMITED} <= seen
+
+
+def test_channel_scaling_skips_the_eigendecomposition_only_where_nothing_exceeds_the_bound():
+    """Where Gershgorin's bound shows no eigenvalue above the bound, S = I without eigh; elsewhere the
+    eigendecomposition: either way S equals the full computation's (random K around the bound)."""
+    bound = np.array([200.0] * 3 + [2.0] * 3)
+    root = np.sqrt(bound)
+    rng = np.random.default_rng(5)
+    skipped = scaled = 0
+    for _ in range(400):
+        M = rng.normal(0.0, 1.0, (6, 6))
+        K_n = M @ M.T * rng.uniform(0.02, 0.4)  # normalised stiffness, largest eigenvalue around 1
+        K = K_n * np.outer(root, root)
+        S, limited = channel_scaling(K, bound)
+        lam, W = np.linalg.eigh(K_n)
+        over = lam > 1.0
+        if over.any():
+            Wo = W[:, over]
+            S_n = np.eye(6) - (Wo * (1.0 - 1.0 / np.sqrt(lam[over]))) @ Wo.T
+            want = (S_n / root[:, None]) * root[None, :]
+            np.testing.assert_allclose(S, want, rtol=1e-12, atol=1e-12)
+            assert limited
+            scaled += 1
+        else:
+            assert not limited and np.array_equal(S, np.eye(6))
+            gersh = (np.diag(K_n) + np.abs(K_n).sum(axis=1) - np.abs(np.diag(K_n))).max()
+            skipped += gersh < 1.0
+    assert scaled > 50 and skipped > 20  # both paths taken

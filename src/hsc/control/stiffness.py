@@ -93,7 +93,12 @@ def channel_scaling(K: np.ndarray, bound: np.ndarray) -> tuple[np.ndarray, bool]
     """S (6, 6) with S^T K S <= diag(bound) (module docstring) and whether any direction was scaled."""
     root = np.sqrt(bound)
     K_n = K / np.outer(root, root)
-    lam, W = np.linalg.eigh(0.5 * (K_n + K_n.T))
+    sym = 0.5 * (K_n + K_n.T)
+    # Gershgorin: every eigenvalue lies below max_i (K_ii + sum_j!=i |K_ij|); below 1 none exceeds the
+    # bound, and the eigendecomposition (most of this function's cost) is not needed: the same S = I
+    if float((np.diag(sym) + (np.abs(sym).sum(axis=1) - np.abs(np.diag(sym)))).max()) < 1.0:
+        return np.eye(K.shape[0]), False
+    lam, W = np.linalg.eigh(sym)
     over = lam > 1.0
     if not over.any():
         return np.eye(K.shape[0]), False
