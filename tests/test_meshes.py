@@ -235,7 +235,8 @@ def _chain_urdf(folder: Path, extra: str = "") -> Path:
             '<link name="jaw"><collision><geometry><box size="0.02 0.02 0.05"/></geometry></collision></link>'
             '<link name="finger"/><joint name="jaw" type="prismatic"><parent link="tool"/><child link="finger"/>'
             '<axis xyz="1 0 0"/><limit lower="0" upper="0.04" velocity="0.1" effort="10"/></joint>'
-            '<joint name="jaw_mount" type="fixed"><parent link="tool"/><child link="jaw"/></joint>')
+            '<joint name="jaw_mount" type="fixed"><parent link="tool"/><child link="jaw"/>'
+            '<origin xyz="0 0.05 0"/></joint>')
     path = folder / "arm.urdf"
     path.write_text(f'<robot name="arm">{links}{joints}{tool}{extra}</robot>')
     return path
@@ -249,7 +250,7 @@ def test_a_link_frame_wins_over_a_joint_frame_of_the_same_name(tmp_path: Path) -
     T = arm.tool_pose(np.zeros(6))
     assert T[:3, 3] == pytest.approx([0.0, 0.0, 1.3])  # the tool link, 0.1 m past l6's origin
     # "jaw" names a link and the prismatic (locked) finger joint: the link's frame, no Pinocchio error
-    assert arm.frame_pose(np.zeros(6), "jaw")[:3, 3] == pytest.approx([0.0, 0.0, 1.3])
+    assert arm.frame_pose(np.zeros(6), "jaw")[:3, 3] == pytest.approx([0.0, 0.05, 1.3])  # the link, 5 cm aside
     assert "jaw" in arm.sphere_links  # the sphere model's link "jaw" found by its link frame
 
 
