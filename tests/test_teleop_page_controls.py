@@ -146,6 +146,7 @@ def test_a_refused_slider_value_is_put_back_with_the_reason(page: SimpleNamespac
     before = page.session.tuning.value("control.d_th")
     runs = _runs_of(slider, page.panel._values)
     slider.value = -1.0  # typed into the page
+    page.panel.tuning_queue.run_batch()  # the tuning worker's step (hsc.teleop.tuning_queue)
     assert slider.value == before and page.session.tuning.value("control.d_th") == before
     assert page.tuning_status.content.startswith("**refused:**")
     assert runs == [True, False]  # putting it back did not run the change again
@@ -199,6 +200,7 @@ def test_parameter_files_save_load_and_refusals(page: SimpleNamespace, tmp_path:
     assert (tmp_path / "params" / "mine.toml").is_file()
     assert page.tuning_status.content.startswith("saved `mine.toml`")
     slider.value = 0.5 * k_m
+    page.panel.tuning_queue.run_batch()  # the tuning worker's step (hsc.teleop.tuning_queue)
     assert page.session.tuning.value("control.k_M") == pytest.approx(0.5 * k_m)
     page.controls["load parameters"].click()
     assert page.session.tuning.value("control.k_M") == pytest.approx(k_m)

@@ -100,6 +100,7 @@ class TeleopApp:
         self.controls = ControlPanel(server, self.session, self.values, params_folder=self.params_folder,
                                      params_file=self.params_file, spacemouse=self.spacemouse,
                                      hide_spheres=scene.hide_spheres, handle_changed=self.tabs.refresh)
+        self.controls.tuning_queue.start()
         server.on_client_connect(self.tabs.connect)
         server.on_client_disconnect(self.tabs.disconnect)
         self.session.tick()  # a first snapshot before anyone looks
@@ -124,6 +125,8 @@ class TeleopApp:
     def stop(self) -> None:
         self._stop.set()
         self.spacemouse.close()
+        if self.controls is not None:
+            self.controls.close()
         self.loop.stop()
         for thread in self._threads:
             thread.join(timeout=2.0)

@@ -4,6 +4,9 @@ parameter files.
 
 GUI callbacks run on viser's worker pool and only go through the session's input methods
 (:mod:`hsc.teleop.session_input`); a refused change is put back in the page and the reason shown.
+The sliders' changes are coalesced (:class:`hsc.teleop.tuning_queue.TuningQueue`: the latest value
+of each key wins, applied by one worker thread at most every 50 ms), so a flood of updates from a
+tab cannot slow the control loop.
 """
 
 from __future__ import annotations
@@ -28,7 +31,9 @@ from hsc.teleop.param_files import ParamFolder
 from hsc.teleop.session import TeleopSession
 from hsc.teleop.snapshot import Snapshot
 from hsc.teleop.spacemouse import SpaceMouseInput
-from hsc.teleop.tuning import TUNABLES
+from hsc.teleop.tuning import TUNABLES, TuningResult
+from hsc.teleop.tuning_queue import TuningQueue
+from hsc.teleop.ws_coalesce import coalesce
 from hsc.vision import CameraIntrinsics
 
 __all__ = ["IMAGE_SIZE", "ControlPanel"]
@@ -61,6 +66,7 @@ class ControlPanel:
         self._hide_spheres = hide_spheres
         self._handle_changed = handle_changed
         self._sliders: dict[str, Any] = {}
+        self.tuning_queue = TuningQueue(session.apply_tuning, self._show_tuning)
         self._intrinsics = CameraIntrinsics()
         gui = server.gui
         self._status = gui.add_markdown("starting ...", order=0)
@@ -111,6 +117,9 @@ class ControlPanel:
                                                                     tunable.high)),
                                             hint=tunable.key)
                     slider.on_update(self._tuning_callback(tunable.key, slider))
+                    uuid = getattr(getattr(slider, "_impl", None), "uuid", None)  # viser's id of the element
+                    if isinstance(uuid, str):
+                        coalesce(uuid)  # a flood of its values: the latest wins (hsc.teleop.ws_coalesce)
                     self._sliders[tunable.key] = slider
             self._file = gui.add_text("parameter file", params_file,
                                       hint=f"a new NAME.toml, written into {params_folder.root}")
@@ -228,9 +237,23 @@ class ControlPanel:
         def on_update(event: Any) -> None:
             if not self._values.from_page():
                 return
-            self.apply_slider(key, slider.value)
+            self.tuning_queue.submit(key, slider.value)  # applied off this thread, the latest value wins
 
         return on_update
+
+    def _show_tuning(self, results: list[TuningResult]) -> None:
+        """One batch of the queue's results in the page: refused sliders put back, the last message shown."""
+        for result in results:
+            slider = self._sliders.get(result.key)
+            if not result.ok and slider is not None and math.isfinite(result.value):
+                self._values.assign(slider, result.value)
+        last = results[-1]
+        refused = [r for r in results if not r.ok]
+        self._tuning_status.content = (f"set {last.message}" if not refused else f"**refused:** {refused[-1].message}")
+
+    def close(self) -> None:
+        """Stop the tuning worker (the app's stop)."""
+        self.tuning_queue.stop()
 
     def apply_slider(self, key: str, value: object) -> bool:
         """The slider's server-side hook: validate through the session; on refusal put the slider
