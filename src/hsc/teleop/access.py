@@ -24,8 +24,10 @@ stopped and an error raised: it never runs unguarded.
 
 from __future__ import annotations
 
+import contextlib
 import hmac
 import http
+import io
 import ipaddress
 import secrets
 import threading
@@ -197,6 +199,11 @@ def _install_hook() -> None:
 
     if isinstance(_infra.websockets, _Namespace):
         return
+    from hsc.teleop.ws_coalesce import coalescing_consumer
+
+    if not hasattr(_infra, "_message_consumer"):
+        raise AttributeError("viser.infra._infra has no _message_consumer")
+    _infra._message_consumer = coalescing_consumer()  # slider floods coalesced (hsc.teleop.ws_coalesce)
     real_serve = websockets.asyncio.server.serve
 
     def _guarded_serve(*args: Any, **kwargs: Any) -> Any:
@@ -212,7 +219,12 @@ def _install_hook() -> None:
 
 
 def start_guarded_server(guard: AccessGuard, **viser_kwargs: Any) -> Any:
-    """``viser.ViserServer(**viser_kwargs)`` with ``guard`` in front of every request."""
+    """``viser.ViserServer(**viser_kwargs)`` with ``guard`` in front of every request.
+
+    viser prints a banner with the server's address when it starts, whatever ``verbose`` says; that
+    address has no token, so the server answers it with 403, and a user who opens it sees nothing.
+    The banner is swallowed here (stdout is redirected while the server starts, under the start
+    lock); ``hsc teleop`` prints its own line with the address that works (:meth:`AccessGuard.url`)."""
     global _pending
     import viser
 
@@ -224,7 +236,8 @@ def start_guarded_server(guard: AccessGuard, **viser_kwargs: Any) -> Any:
         guard.installed = False
         _pending = guard
         try:
-            server = viser.ViserServer(host=guard.host, **viser_kwargs)
+            with contextlib.redirect_stdout(io.StringIO()):  # viser's banner, with the URL without the token
+                server = viser.ViserServer(host=guard.host, **viser_kwargs)
         finally:
             _pending = None
     if not guard.installed:
