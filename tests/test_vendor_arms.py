@@ -129,9 +129,10 @@ def test_spheres_cover_the_collision_meshes(name: str) -> None:
 
 
 def _one_line(capsys: pytest.CaptureFixture[str]) -> str:
+    """The one error line hsc printed (its logged notes, ``hsc: INFO: ...``, aside)."""
     err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1 and "Traceback" not in err, err
+    lines = [line for line in err.splitlines() if line.strip() and not line.startswith("hsc: INFO:")]
+    assert len(lines) == 1 and "error:" in lines[0] and "Traceback" not in err, err
     return lines[0]
 
 
