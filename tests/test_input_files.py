@@ -124,3 +124,23 @@ def test_a_mesh_above_its_limit_is_refused(tmp_path: Path) -> None:
                     '<limit lower="-1" upper="1" velocity="1" effort="1"/></joint></robot>')
     with pytest.raises(ModelError, match=r"mesh file .*huge.stl: 67108865 bytes, more than the 64 MB"):
         UrdfModel.load(urdf).link_shapes()
+
+
+def test_a_file_where_a_folder_is_needed_is_named(capsys, tmp_path: Path) -> None:
+    """mkdir's "File exists" said little: the line names the file in the way."""
+    (tmp_path / "FILE").write_text("x")
+    line = one_line_error(capsys, ["trial", "--out", str(tmp_path / "FILE" / "t")])
+    assert "FILE is a file, not a folder" in line and "File exists" not in line
+
+
+def test_any_file_exists_error_gets_a_clear_line(capsys, monkeypatch, tmp_path: Path) -> None:
+    import hsc.cli.report as report_cli
+
+    def in_the_way(args: object) -> int:
+        (tmp_path / "out").write_text("x")
+        (tmp_path / "out").mkdir()
+        return 0
+
+    monkeypatch.setattr(report_cli, "run_analyze", in_the_way)
+    line = one_line_error(capsys, ["analyze", str(tmp_path)])
+    assert line.endswith("out: a file is there, where a folder is needed"), line

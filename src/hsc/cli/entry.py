@@ -70,7 +70,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except OSError as exc:  # a file or folder the command was given cannot be read or written (full disk, ...)
         where = f"{exc.filename}: " if exc.filename else "a file it reads or writes: "
-        print(f"hsc {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        reason = exc.strerror or str(exc)
+        if isinstance(exc, FileExistsError):  # a folder was to be made where a file is ("File exists" says little)
+            reason = "a file is there, where a folder is needed"
+        print(f"hsc {args.command}: error: {where}{reason}", file=sys.stderr)
         return 2
     except sqlite3.DatabaseError as exc:  # past StudyStore.open's integrity check: damaged while in use
         print(f"hsc: error: the study database is damaged or unusable ({' '.join(str(exc).split())})",

@@ -78,6 +78,9 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         print(f"hsc trial: error: --out {out} exists and is not a folder", file=sys.stderr)
         return 2
+    from hsc.outputs import check_out_folder
+
+    check_out_folder(out)  # a file among its parents: one line naming it (mkdir said "File exists")
     try:  # the outputs go to a temporary folder beside --out, renamed into place once complete
         out.absolute().parent.mkdir(parents=True, exist_ok=True)
         work = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".incomplete", dir=out.absolute().parent))

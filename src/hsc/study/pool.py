@@ -16,6 +16,7 @@ import json
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -35,6 +36,12 @@ from hsc.study.design import TrialSpec
 from hsc.study.store import now_utc
 
 EXECUTORS = ("local", "ray", "serial")
+# The process pool's queues hold semaphores, which multiprocessing's resource tracker (a process of its own)
+# removes when this process dies without closing the pool (killed). It then warns "There appear to be N leaked
+# semaphore objects to clean up at shutdown" on the study's stderr, after the study has already said how to
+# resume, though the semaphores are removed. The tracker takes its warning filters from this process's -W
+# options when it starts: this one silences that warning there, and nothing else.
+_TRACKER_WARNING = "ignore:resource_tracker:UserWarning"
 TrialFn = Callable[..., Any]
 
 
@@ -238,6 +245,8 @@ class TrialPool:
     def _run_local(self, jobs: list[TrialJob]) -> Iterator[TrialOutcome]:
         workers = self.workers or os.cpu_count() or 1
         if self._processes is None:
+            if _TRACKER_WARNING not in sys.warnoptions:  # before the first semaphore starts the tracker
+                sys.warnoptions.append(_TRACKER_WARNING)
             methods = multiprocessing.get_all_start_methods()
             context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
             self._processes = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init,
