@@ -23,6 +23,7 @@ from vendor_robots import SerialArm, robots_dir, serial_arms
 
 from hsc.cli import main
 from hsc.errors import HscError, LayoutError
+from hsc.layout import load_layout
 from hsc.robots import ROBOTS_DIR
 from hsc.urdf_model import UrdfModel, resolve_uri
 
@@ -156,7 +157,6 @@ def test_arms_with_fewer_than_6_joints_are_refused_as_a_in_one_line(name: str, t
 
 def test_the_so_arms_are_refused_by_hsc_spheres_the_layout_and_the_python_api(tmp_path: Path, capsys) -> None:
     from hsc.arm import Arm
-    from hsc.layout import load_layout
     from hsc.layout_init import ArmChoice, init_cell
     from hsc.sphere_report import sphere_report
     from hsc.system import system_from_layout
@@ -213,6 +213,8 @@ def _check_layout(arm: SerialArm, folder: Path, capsys) -> Path | None:
             capsys.readouterr()
             if role == "a":
                 cell_a = out
+                height = load_layout(out).arm_a.T_world_base[2, 3]
+                assert height in (0.0, 0.2, 0.4) and (height > 0) == ("on a pedestal" in out.read_text())
         else:
             assert code == 2, (arm.name, role)
             line = _one_line(capsys)

@@ -7,8 +7,11 @@ the paper has them, with ``[roles]`` naming the two. What depends on the arms:
 - **Bases.** A stands on the -y side of the belt facing it (base x axis along +y), B on the +y side
   facing it, 0.2 m apart along the belt as in the paper. Each base is set back from the object by
   0.6 of the arm's reach (the largest distance of its tool frame from its base over 256 sampled
-  configurations; then 0.5, 0.4, 0.3 until both homes below are found), and at least 0.35 m from
-  the belt's centre line (0.15 m clear of its edge).
+  configurations; then 0.5, 0.4, 0.3 until both homes below are found; then 0.7 and 0.8, for a
+  long arm whose elbow folds into the belt or the floor nearer; then A's base raised 0.2 and
+  0.4 m at 0.6-0.3, for a short arm, the file saying A stands on a pedestal that high, which the
+  cell does not model: ``PLACEMENTS``), and at least 0.35 m from the belt's centre line (0.15 m
+  clear of its edge).
   Without ``--arm-b`` B is the paper's Viper 650 with its camera at the paper's pose.
 - **home** by inverse kinematics (:mod:`hsc.ik`): A's tool frame 0.15 m above the cube with its z
   axis pointing down (rotation about the vertical left free; if that is not clear, 0.15-0.2 m
@@ -56,6 +59,10 @@ BELT_TOP = 0.2  # [m] the paper's belt top
 CUBE = np.array([-0.05, 0.0, 0.225])  # [m] the paper's cube centre
 TARGET = np.array([0.12, 0.03, 0.26])  # [m] the paper's parallelepiped centre
 SETBACK_SHARES = (0.6, 0.5, 0.4, 0.3)  # base set back from the object by this share of the reach, tried in turn
+# (setback share, height [m] of A's base) tried in turn: the shares above on the floor, then a long arm set
+# further back (its elbow folds into the belt or the floor nearer), then A on a pedestal (a short arm)
+PLACEMENTS = (*((share, 0.0) for share in SETBACK_SHARES), (0.7, 0.0), (0.8, 0.0),
+              *((share, height) for height in (0.2, 0.4) for share in SETBACK_SHARES))
 MIN_SETBACK = 0.35  # [m] from the belt's centre line
 # [m] home: A's tool frame from the cube (tried in turn: above it, then back toward A and higher, clear of
 # B's camera), B's above the target
@@ -153,9 +160,9 @@ def init_cell(arm_a: ArmChoice, out: Path, arm_b: ArmChoice | None = None) -> st
         require_role(b0, "B", str(arm_b.urdf))
     reach_a, reach_b = reach(a0), (reach(b0) if b0 is not None else 0.0)
     failure: HscError | None = None
-    for share in SETBACK_SHARES:  # nearer the belt until both homes are found
+    for share, height in PLACEMENTS:  # nearer the belt, then further, then A raised, until both homes are found
         table_a: dict[str, object] = {"urdf": _relative(arm_a.urdf, folder), "tool_frame": arm_a.tool,
-                                      "base_xyz": [CUBE[0] - 0.2, -max(share * reach_a, MIN_SETBACK), 0.0],
+                                      "base_xyz": [CUBE[0] - 0.2, -max(share * reach_a, MIN_SETBACK), height],
                                       "base_rpy": [0.0, 0.0, math.pi / 2]}
         if gripper != "urdf":
             table_a["gripper"] = gripper
@@ -172,8 +179,10 @@ def init_cell(arm_a: ArmChoice, out: Path, arm_b: ArmChoice | None = None) -> st
                        "base_rpy": [0.0, 0.0, -math.pi / 2], "joint_limits": _rate_table(b0)}  # type: ignore[arg-type]
         paper = PAPER_LAYOUT.read_text()
         scene = paper[paper.index("[[obstacle]]"):paper.index("# Named configurations")].rstrip()
+        pedestal = [f"# A's base stands {height} m above the floor: mount it on a pedestal that high (the cell has "
+                    "no pedestal geometry)."] if height > 0 else []
         head = ['# hsc starting cell (hsc layout init): the paper\'s belt and objects, bases and "home" placed for',
-                "# these arms; edit freely (docs/scene-layout.md).", 'name = "cell"', "",
+                "# these arms; edit freely (docs/scene-layout.md).", *pedestal, 'name = "cell"', "",
                 *_table("roles", {"grasp": "cube", "target": "parallelepiped"}),
                 *_table("arm_a", table_a), *_table("arm_b", table_b), scene, ""]
         draft = "\n".join(head)
