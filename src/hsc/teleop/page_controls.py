@@ -256,8 +256,9 @@ class ControlPanel:
         self.tuning_queue.stop()
 
     def apply_slider(self, key: str, value: object) -> bool:
-        """The slider's server-side hook: validate through the session; on refusal put the slider
-        back to the value in force and say why in the page. Returns whether it was accepted."""
+        """One slider change at once, as the page's tuning worker applies it (:meth:`_show_tuning`, for
+        programs and tests): validate through the session; on refusal put the slider back to the
+        value in force and say why in the page. Returns whether it was accepted."""
         result = self.session.apply_tuning(key, value)
         slider = self._sliders.get(key)
         if result.ok:
