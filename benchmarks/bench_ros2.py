@@ -27,6 +27,7 @@ send times in their processes, on the system clock) and the arrival times of the
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -99,6 +100,18 @@ def device_node(hz: float, seconds: float, seed: int) -> int:
     return 0
 
 
+def fifo(pid: int, priority: int) -> None:
+    """Every thread of process ``pid`` (a child runs its interpreter in a grandchild: those too) at
+    SCHED_FIFO ``priority``."""
+    pids = [pid]
+    with contextlib.suppress(OSError):
+        pids += [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    for p in pids:
+        for tid in os.listdir(f"/proc/{p}/task"):
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+
+
 def pct(values: np.ndarray, scale: float = 1e3) -> str:
     if len(values) == 0:
         return "no samples"
@@ -117,6 +130,9 @@ def main() -> int:
     parser.add_argument("--load", action="store_true", help="two simulated trials beside the measurement")
     parser.add_argument("--hsc-args", default="", help="more arguments for hsc run, as one string")
     parser.add_argument("--seed", type=int, default=0, help="the step device's random rests (default 0)")
+    parser.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                        help="hsc run --rt-priority N, and the stand-ins and this listener at SCHED_FIFO N - 1, "
+                        "as real drivers run (default 0: normal scheduling for all)")
     parser.add_argument("--device-node", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     device_hz = args.device_hz or (200.0 if args.control_hz <= 200.0 else args.control_hz)
@@ -161,14 +177,18 @@ def main() -> int:
     loaders: list[subprocess.Popen] = []
     try:
         with children(env) as start:
-            start("sim-robot", "sim-robot", "--control-hz", f"{args.robot_hz:g}", "--duration", duration)
+            robot = start("sim-robot", "sim-robot", "--control-hz", f"{args.robot_hz:g}", "--duration", duration)
             device = Child("step device", [sys.executable, str(Path(__file__).resolve()), "--device-node",
                                            "--device-hz", f"{device_hz:g}", "--seconds", duration,
                                            "--seed", str(args.seed)], env)
+            if args.rt_priority:  # from the start, so that the threads they make inherit it
+                for pid in (robot.proc.pid, device.proc.pid):
+                    fifo(pid, args.rt_priority - 1)
             run = start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--condition", args.condition,
                         "--control-hz", f"{args.control_hz:g}", "--duration", str(args.seconds + 8.0),
                         "--connect-timeout", "40",
-                        *shlex.split(args.hsc_args))
+                        *shlex.split(args.hsc_args), *(["--rt-priority", str(args.rt_priority)]
+                                                       if args.rt_priority else []))
             try:
                 t0 = time.monotonic()
                 while len(commands) < 100 and time.monotonic() - t0 < 60.0 and run.alive():
@@ -176,6 +196,9 @@ def main() -> int:
                 if len(commands) < 100:
                     print("bench_ros2: hsc run sent no commands within 40 s\n" + run.output(), file=sys.stderr)
                     return 1
+                if args.rt_priority:  # the stand-ins and the listener, every thread they have by now
+                    for pid in (robot.proc.pid, device.proc.pid, os.getpid()):
+                        fifo(pid, args.rt_priority - 1)
                 if args.load:
                     loaders = [subprocess.Popen([hsc_bin, "trial", "--condition", "SHR", "--subject", str(i),
                                                  "--out", str(tmp / f"load{i}")], stdout=subprocess.DEVNULL,
@@ -222,7 +245,9 @@ def main() -> int:
             reaction_arrived.append(arrived[k] - t_step)
     r_arr = np.array(reaction_arrived)
     hz = f"{args.control_hz:g} Hz"
-    loaded = "under load (two trials beside it)" if args.load else "quiet"
+    loaded = "two simulated trials beside it" if args.load else "nothing of its own beside it"
+    if args.rt_priority:
+        loaded += f", SCHED_FIFO {args.rt_priority} (stand-ins and listener {args.rt_priority - 1})"
     print(f"hsc run {args.condition} at {hz} {args.hsc_args}".rstrip()
           + f", {loaded}; load average {load0:.2f} -> {load1:.2f}; device {device_hz:g} Hz, robot {args.robot_hz:g} Hz")
     print(f"  {len(sent)} commands in {args.seconds:g} s, {len(r_arr)} twist steps")

@@ -218,6 +218,10 @@ def test_device_lost_stops_arm_a_then_ctrl_c_stops_both(graph):
         pytest.fail(f"hsc run did not exit within 30 s of SIGINT\n{run.output()}")
     assert code == 0, run.output()
     assert any("both arms sent zero velocity" in line for line in run.stdout), run.output()
+    # the ticks' grid was locked to the device's twists while it drove (hsc.ros2.pacing)
+    found = (re.search(r"(\d+) locked to the device's samples", line) for line in run.stdout)
+    started = [int(m.group(1)) for m in found if m]
+    assert started and started[0] > 20, run.output()
     time.sleep(0.2)
     with monitor.lock:
         assert np.all(monitor.commands["a"][-1][1] == 0.0) and np.all(monitor.commands["b"][-1][1] == 0.0)

@@ -1,9 +1,10 @@
-"""hsc.ros2.pacing: what starts hsc run's ticks over ROS 2.
+"""hsc.ros2.pacing: when hsc run's ticks happen over ROS 2.
 
-Without ROS 2: the pacer on a simulated clock, with samples arriving at given times (decimated
-to the control rate, following the samples, the timer when they stop, the timer alone). With
-ROS 2: the spinning taken over from the node's thread and given back, a tick started by a twist
-from another node, and ``hsc run --tick`` refused in one line where it cannot apply.
+Without ROS 2: the pacer on a simulated clock, with samples arriving at given times (the grid
+locked just after a 200 Hz device's samples at 100 Hz, the period kept when they stop, the timer
+alone, a stop request). With ROS 2: the spinning taken over from the node's thread and given
+back, the grid locked to the twists of another node, and ``hsc run --tick`` refused in one line
+where it cannot apply.
 """
 
 from __future__ import annotations
@@ -50,6 +51,9 @@ class _SimNode:
     def clock(self) -> float:
         return self.t
 
+    def sleep(self, seconds: float) -> None:
+        self.t += seconds
+
     def take_spinning(self, executor: str = "events"):
         def spin(timeout: float) -> int:
             self.spins += 1
@@ -76,40 +80,30 @@ def _ticks(pacer: RosPacer, node: _SimNode, n: int) -> list[tuple[float, bool]]:
     return out
 
 
-def test_ticks_follow_a_200_hz_device_at_100_hz() -> None:
-    rng = np.random.default_rng(0)
-    arrivals = [0.0013 + 0.005 * k + float(rng.uniform(-4e-4, 4e-4)) for k in range(400)]
+def test_locked_ticks_keep_the_period_half_a_millisecond_after_the_samples() -> None:
+    rng = np.random.default_rng(1)
+    arrivals = [0.0031 + 0.005 * k + float(rng.uniform(-2e-4, 2e-4)) for k in range(600)]
     source = _Source()
     node = _SimNode(arrivals, source)
-    pacer = RosPacer(node, 0.01, (source,), clock=node.clock)  # type: ignore[arg-type]
-    ticks = _ticks(pacer, node, 150)
-    assert not any(trig for _, trig in ticks[:4])  # the timer until eight intervals are known
-    later = ticks[10:]
-    assert all(trig for _, trig in later)
-    times = np.array([t for t, _ in later])
-    # every tick at a sample's arrival, every second sample (100 Hz out of 200 Hz)
-    assert all(any(abs(t - a) < 1e-12 for a in arrivals) for t in times)
-    np.testing.assert_allclose(np.diff(times), 0.01, atol=1e-3)
-    pacer.close()
-    assert node.given_back
-
-
-def test_timer_ticks_when_the_samples_stop_and_again_samples_when_they_return() -> None:
-    arrivals = [0.01 * k + 0.002 for k in range(30)] + [0.6 + 0.01 * k + 0.0047 for k in range(30)]
-    source = _Source()
-    node = _SimNode(arrivals, source)
-    pacer = RosPacer(node, 0.01, (source,), clock=node.clock)  # type: ignore[arg-type]
-    ticks = _ticks(pacer, node, 85)
-    gap = [(t, trig) for t, trig in ticks if 0.32 < t < 0.58]
-    assert gap and not any(trig for _, trig in gap)  # the timer in the gap, every period
-    np.testing.assert_allclose(np.diff([t for t, _ in gap]), 0.01, atol=1e-9)
-    assert all(trig for t, trig in ticks if 0.63 < t < 0.85)  # locked on the samples again
+    pacer = RosPacer(node, 0.01, (source,), clock=node.clock, sleep=node.sleep)  # type: ignore[arg-type]
+    ticks = _ticks(pacer, node, 250)
+    times = np.array([t for t, _ in ticks])
+    # the period never moves by more than LOCK_STEP a tick, and locked it stays within the samples' jitter
+    assert np.all(np.abs(np.diff(times) - 0.01) <= 0.02 * 0.01 + 1e-9)
+    late = times[100:]
+    since = np.array([t - max(a for a in arrivals if a <= t) for t in late])
+    assert np.all(np.abs(since - 0.5e-3) < 0.45e-3), since
+    assert all(trig for _, trig in ticks[100:])
+    source.sample = None
+    node.arrivals = []  # the samples stop: the timer goes on at the period
+    more = np.array([t for t, _ in _ticks(pacer, node, 30)])
+    np.testing.assert_allclose(np.diff(more), 0.01, atol=0.02 * 0.01 + 1e-9)
 
 
 def test_no_sources_is_the_timer_on_the_grid() -> None:
     source = _Source()
     node = _SimNode([0.003 * k for k in range(200)], source)
-    pacer = RosPacer(node, 0.004, (), clock=node.clock)  # type: ignore[arg-type]
+    pacer = RosPacer(node, 0.004, (), clock=node.clock, sleep=node.sleep)  # type: ignore[arg-type]
     ticks = _ticks(pacer, node, 50)
     assert not any(trig for _, trig in ticks)
     np.testing.assert_allclose(np.diff([t for t, _ in ticks]), 0.004, atol=1e-9)
@@ -118,10 +112,10 @@ def test_no_sources_is_the_timer_on_the_grid() -> None:
 def test_a_stop_request_ends_the_wait() -> None:
     source = _Source()
     node = _SimNode([], source)
-    pacer = RosPacer(node, 0.01, (source,), clock=node.clock)  # type: ignore[arg-type]
+    pacer = RosPacer(node, 0.01, (source,), clock=node.clock, sleep=node.sleep)  # type: ignore[arg-type]
     stop = threading.Event()
     stop.set()
-    assert pacer.wait(5.0, stop) == 5.0 and node.spins == 1  # only the drain, which finds nothing
+    assert pacer.wait(5.0, stop) == 5.0 and node.spins == 0
 
 
 def test_resolve_tick_defaults_and_one_line_errors() -> None:
@@ -169,16 +163,15 @@ def test_a_twist_from_another_node_starts_the_tick_and_the_thread_spins_again(tm
 
         driver = threading.Thread(target=send, daemon=True)
         driver.start()
-        pacer = RosPacer(node, 0.01, (device,))
         stop = threading.Event()
-        slot, triggered, matched = time.monotonic(), 0, 0
-        for _ in range(60):
+        pacer = RosPacer(node, 0.01, (device,))  # locked: on the timer, just after the twists
+        slot, since = time.monotonic(), []
+        for _ in range(150):
             slot = pacer.wait(slot + 0.01, stop)
             if pacer.triggered:
-                triggered += 1
-                matched += slot == device.read().stamp  # the slot is the twist's arrival
+                since.append(slot - device.read().stamp)
         pacer.close()
-        assert triggered >= 20 and matched == triggered
+        assert len(since) >= 50 and 0.0 <= float(np.median(since)) < 3e-3, since
         before = device.read().stamp
         assert node.wait_for(lambda: device.read().stamp != before, 5.0)  # the node's thread spins again
         sending.set()

@@ -12,10 +12,11 @@ One tick at time ``now`` (seconds on the loop's clock: simulated time in a simul
     objects = objects.read()
     u_m = 0 while the clutch is held, else sample.twist
     command = controller.step(Observation(q_a, q_b, objects...), u_m)             eqs 7-17
-    device.set_axis_locks(command.locked_axes, none while clutched)
     wrench = command.master_force (0 while clutched or stale), through the energy tank if one is given
+    robot_a.write_velocity(qdot_a); robot_b.write_velocity(qdot_b)
+    device.set_axis_locks(command.locked_axes, none while clutched)
     device.write_wrench(wrench)
-    robot_a.write_velocity(qdot_a); robot_b.write_velocity(qdot_b); robot_a.write_gripper(button)
+    robot_a.write_gripper(button)
 
 Any exception inside a tick sends zero velocity to both arms and a zero wrench before it
 propagates (:meth:`ClosedLoop.safe_stop`). :meth:`ClosedLoop.warm_up` runs the controller once on
@@ -262,10 +263,12 @@ class ClosedLoop:
             wrench = self.tank.render(wrench, sample.twist if live else _ZERO6, cfg.period)
         qdot_a = self._zero_a if lost else command.qdot_a
         qdot_b = self._zero_b if (lost and cfg.stop_b_without_device) else command.qdot_b
-        self.device.set_axis_locks(_NO_LOCKS if (lost or sample.clutch) else command.locked_axes)
-        self.device.write_wrench(wrench)
+        # the arms' commands first: over ROS 2 each write is a publish (0.1-0.3 ms here), and the
+        # arms' are the ones whose period and delay count (docs/ros2.md, "Timing")
         self.robot_a.write_velocity(qdot_a)
         self.robot_b.write_velocity(qdot_b)
+        self.device.set_axis_locks(_NO_LOCKS if (lost or sample.clutch) else command.locked_axes)
+        self.device.write_wrench(wrench)
         self.robot_a.write_gripper(sample.gripper)
         if lost:
             self.device_losses += 1

@@ -7,31 +7,26 @@
   collected as usual. :func:`frozen_gc` undoes it when the loop ends.
 - :func:`fifo_priority`: ``SCHED_FIFO`` at the given priority (1-99) for every thread of the
   process (the loop's and the middleware's), where the system permits it (root, or
-  ``CAP_SYS_NICE``, or an ``rtprio`` limit in /etc/security/limits.conf); the previous policy is
-  restored when the loop ends. A thread at ``SCHED_FIFO`` runs before every normal process on its
-  core, so a loop that never waits would take that core: the loop waits for its next tick in
-  every period.
-- :func:`locked_memory`: ``mlockall(MCL_CURRENT | MCL_FUTURE)``, so no page of the process is
-  swapped out or faulted in during the loop (needs ``CAP_IPC_LOCK`` or a large enough ``memlock``
-  limit).
+  ``CAP_SYS_NICE``, or an ``rtprio`` limit in limits.conf); the previous policy is restored when
+  the loop ends. A thread at ``SCHED_FIFO`` runs before every normal process on its core, so a
+  loop that never waits would take that core: the paced loop waits at least a tenth of a period
+  between two ticks, also when it is behind (hsc.ros2.pacing).
 
-A setting the system refuses is not an error: the functions say so in one line and the loop runs
-without it.
+A setting the system refuses is not an error: it is said in one line and the loop runs without
+it. ``mlockall`` was tried too and left out: on this machine (no swap) it changed nothing
+measurable (docs/ros2.md, "Timing").
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import gc
 import os
 from collections.abc import Iterator
 
 from hsc.errors import InvalidParameter
 
-__all__ = ["check_priority", "fifo_priority", "frozen_gc", "locked_memory", "loop_settings"]
-
-MCL_CURRENT, MCL_FUTURE = 1, 2
+__all__ = ["check_priority", "fifo_priority", "frozen_gc", "loop_settings"]
 
 
 @contextlib.contextmanager
@@ -60,11 +55,11 @@ def check_priority(priority: object) -> int:
 
 
 @contextlib.contextmanager
-def loop_settings(priority: int = 0, lock_memory: bool = False) -> Iterator[list[str]]:
-    """:func:`frozen_gc`, :func:`fifo_priority` (``priority`` 0: none) and :func:`locked_memory`
-    together for the block, which gets the list of the lines saying what was refused."""
+def loop_settings(priority: int = 0) -> Iterator[list[str]]:
+    """:func:`frozen_gc` and :func:`fifo_priority` (``priority`` 0: none) together for the block,
+    which gets the list of the lines saying what was refused."""
     notes: list[str] = []
-    with frozen_gc(), fifo_priority(priority, notes), locked_memory(lock_memory, notes):
+    with frozen_gc(), fifo_priority(priority, notes):
         yield notes
 
 
@@ -100,20 +95,3 @@ def _restore(before: dict[int, tuple[int, int]]) -> None:
     for tid, (policy, prio) in before.items():
         with contextlib.suppress(OSError):
             os.sched_setscheduler(tid, policy, os.sched_param(prio))
-
-
-@contextlib.contextmanager
-def locked_memory(enabled: bool, notes: list[str]) -> Iterator[None]:
-    """``mlockall`` for the block when ``enabled``; a refusal appends one line to ``notes``."""
-    if not enabled:
-        yield
-        return
-    libc = ctypes.CDLL(None, use_errno=True)
-    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
-        notes.append(f"mlockall not permitted here ({os.strerror(ctypes.get_errno())}); memory not locked")
-        yield
-        return
-    try:
-        yield
-    finally:
-        libc.munlockall()

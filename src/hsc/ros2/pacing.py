@@ -3,21 +3,27 @@
 :class:`RosPacer` takes the spinning of the run's node (:meth:`hsc.ros2.node.RosNode.take_spinning`):
 between two ticks the loop's own thread waits for messages and runs their callbacks with rclpy's
 events executor, so no executor thread competes with a tick for the interpreter lock, and no
-message is taken in the middle of a tick. What starts a tick (``--tick``, docs/ros2.md, "Timing"):
+message is taken in the middle of a tick. The ticks keep a grid of the control period on the
+monotonic clock, and with a trigger (``--tick``, docs/ros2.md, "Timing") that grid is locked to
+the trigger's newest samples:
 
-- ``device`` (the default with a ROS 2 device): a new twist of the device. Ticks follow the
-  device's samples, decimated to the control rate: the tick due at slot ``s`` starts on the first
-  twist that arrives at ``s - w`` or later, ``w`` half the twist's median interval (at most half a
-  period), and the grid goes on from that twist. Without such a twist by ``s + w`` (a device that
-  is late, or lost: the loop then stops arm A itself) the tick runs on the timer at ``s + w``, on
-  the grid. A step of the operator's hand thus reaches the arm one transport hop and one tick after
-  the driver sent it, instead of waiting up to a period for a sleeping timer;
-- ``robot``: a new joint state of arm A, in the same way (the robot's cycle paces the loop);
-- ``timer``: a fixed grid of the monotonic clock, the messages still taken between ticks.
+- ``device`` (the default with a ROS 2 device): the device's twists. Each tick's slot moves
+  towards :data:`LOCK_AFTER` (0.5 ms; at most a quarter of the twists' median interval) after the
+  arrival of a twist, by 0.3 of the phase error and at most :data:`LOCK_STEP` of a period per tick,
+  so the command period changes by at most 2 % from one tick to the next and the device's own jitter
+  is smoothed away. A step of the operator's hand then reaches the arm half a millisecond and one
+  tick after its twist arrived (when the twists come faster than the ticks, up to one twist interval
+  more), instead of waiting up to a period for a grid of its own. Without twists (a device that is
+  lost: the loop then stops arm A itself) the grid goes on where it was;
+- ``robot``: arm A's joint states, in the same way (the robot's cycle paces the loop);
+- ``timer``: the grid alone, the messages still taken between ticks.
 
-Until eight intervals of the trigger are known the ticks run on the timer. Before every tick the
-messages already there are taken too, so that the tick reads the newest sample of every stream,
-also after a stall of the process.
+Until eight intervals of the trigger are known the grid is the timer's. The last
+:data:`GUARD` before a slot is slept through, not spun, so a message arriving then does not delay the
+tick (it is taken after it). A tick that starts more than :data:`STALE` late (the process stalled)
+first takes every message already there, so that it reads the newest sample of every stream; so
+does the first tick. The loop waits at least :data:`MIN_IDLE` of a period between two ticks, also
+when it is behind, so that a loop at ``SCHED_FIFO`` leaves its core to others.
 """
 
 from __future__ import annotations
@@ -35,30 +41,40 @@ from hsc.ros2.node import RosNode
 __all__ = ["TICKS", "RosPacer", "resolve_tick", "run_pacer"]
 
 TICKS = ("device", "robot", "timer")
-MIN_INTERVALS = 8  # trigger intervals known before a sample may start a tick
+MIN_INTERVALS = 8  # trigger intervals known before the grid locks to the trigger
 MAX_SPIN = 0.05  # [s] longest single wait, so a stop request is seen soon
-MAX_DRAIN = 200  # callbacks run at most before a triggered tick
+MAX_DRAIN = 200  # callbacks run at most before a tick that takes what is there
+LOCK_AFTER = 0.5e-3  # [s] where a locked slot sits after a trigger sample's arrival (at most a quarter interval)
+LOCK_GAIN = 0.3  # of the phase error corrected per tick
+LOCK_STEP = 0.02  # [periods] the most a slot moves per tick
+GUARD = 0.25e-3  # [s] before a slot: slept, not spun
+STALE = 1e-3  # [s] a tick this late first takes every message already there
+MIN_IDLE = 0.1  # [periods] the least wait between two ticks
 
 
 class RosPacer:
-    """``RosPacer(node, period, sources=(), clock=time.monotonic, executor="events")``, a
-    :class:`hsc.loop.Pacer`.
+    """``RosPacer(node, period, sources=(), clock=time.monotonic, executor="events", sleep=time.sleep)``,
+    a :class:`hsc.loop.Pacer`.
 
-    ``sources``: the backends whose new samples start a tick (their ``read().stamp`` changes; none:
-    the timer alone). :meth:`close` gives the spinning back to the node.
+    ``sources``: the backends whose newest samples the grid locks to (their ``read().stamp`` is the
+    arrival time; none: the timer alone). ``triggered`` says whether the last tick was locked.
+    :meth:`close` gives the spinning back to the node.
     """
 
     def __init__(self, node: RosNode, period: float, sources: Sequence[Any] = (),
-                 clock: Callable[[], float] = time.monotonic, executor: str = "events") -> None:
+                 clock: Callable[[], float] = time.monotonic, executor: str = "events",
+                 sleep: Callable[[float], None] = time.sleep) -> None:
         if not period > 0:
             raise InvalidParameter(f"the pacer's period must be > 0 [s], got {period!r}")
         self.period = float(period)
         self.sources = tuple(sources)
         self.clock = clock
+        self.sleep = sleep
         self.triggered = False
         self._node = node
         self._seen = [self._stamp(s) for s in self.sources]
         self._arrivals: deque[float] = deque(maxlen=33)
+        self._first = True
         self._spin = node.take_spinning(executor)
 
     @staticmethod
@@ -68,48 +84,60 @@ class RosPacer:
         except HscError:  # nothing received yet, or a message that does not fit (the tick reports it)
             return None
 
-    def _new_sample(self) -> float | None:
-        """The arrival time of the newest sample not seen before, or None."""
-        newest = None
+    def _new_samples(self) -> None:
+        """Note the arrival of each source's newest sample not seen before."""
         for i, source in enumerate(self.sources):
             stamp = self._stamp(source)
             if stamp is not None and stamp != self._seen[i]:
                 self._seen[i] = stamp
                 self._arrivals.append(stamp)
-                newest = stamp if newest is None else max(newest, stamp)
-        return newest
 
-    def window(self) -> float:
-        """[s] ``w``: half the trigger's median sample interval, at most half a period; 0 (timer
-        ticks) until :data:`MIN_INTERVALS` intervals are known."""
+    def interval(self) -> float | None:
+        """[s] the trigger's median sample interval, None until :data:`MIN_INTERVALS` are known."""
         a = self._arrivals
         if len(a) <= MIN_INTERVALS:
-            return 0.0
-        median = statistics.median(b - c for b, c in zip(list(a)[1:], a, strict=False))
-        return min(0.5 * median, 0.5 * self.period)
+            return None
+        return statistics.median(b - c for b, c in zip(list(a)[1:], a, strict=False))
+
+    def _locked(self, slot: float) -> tuple[float, bool]:
+        """``slot`` moved towards LOCK_AFTER past a trigger sample's arrival (module docstring), and
+        whether the tick before it was locked already (its phase error under a quarter interval)."""
+        interval = self.interval()
+        previous = slot - self.period
+        before = [a for a in self._arrivals if a <= previous]
+        if interval is None or not before or not interval > 0:
+            return slot, False
+        after = min(LOCK_AFTER, 0.25 * interval)
+        error = (previous - before[-1] - after + 0.5 * interval) % interval - 0.5 * interval
+        step = max(-LOCK_STEP * self.period, min(LOCK_STEP * self.period, LOCK_GAIN * error))
+        return slot - step, abs(error) < 0.25 * interval
 
     def wait(self, slot: float, stop_event: threading.Event) -> float:
-        """Until the tick due at ``slot`` may start (module docstring); the slot it takes."""
-        w = self.window() if self.sources else 0.0
-        opens, deadline = slot - w, slot + w
-        self.triggered = False
+        """Until the tick due at about ``slot`` may start (module docstring); the slot it takes."""
+        locked = False
+        if self.sources:
+            self._new_samples()  # what came during the tick
+            slot, locked = self._locked(slot)
         clock, spin = self.clock, self._spin
-        while True:
-            if self.sources:
-                arrival = self._new_sample()
-                if arrival is not None and w > 0 and arrival >= opens:
-                    self.triggered = True
+        deadline = max(slot, clock() + MIN_IDLE * self.period)
+        while not stop_event.is_set():
+            left = deadline - clock()
+            if left < 1e-6:  # due (a microsecond early at most: no wait is that short)
+                if self._first or clock() - slot > STALE:
+                    self._first = False
                     self._drain()
-                    return arrival
-            now = clock()
-            if now >= deadline or stop_event.is_set():
-                self._drain()
+                self.triggered = locked
                 return slot
-            spin(min(deadline - now, MAX_SPIN))
+            if left <= GUARD + 1e-6:
+                self.sleep(left)
+                continue
+            spin(min(left - GUARD, MAX_SPIN))
+            if self.sources:
+                self._new_samples()
+        return slot
 
     def _drain(self) -> None:
-        """Run the callbacks of the messages already there, so that the tick reads the newest
-        sample of every stream (after a stall of the process, not just the trigger's)."""
+        """Run the callbacks of the messages already there."""
         for _ in range(MAX_DRAIN):
             if not self._spin(0.0):
                 return

@@ -224,7 +224,7 @@ def _run(args: Any) -> int:
             print(f"hsc run: warning: stopping the arms: {exc}", file=sys.stderr, flush=True)
         late = f"{report.overruns} late" + (f", {report.resyncs} resyncs" if report.resyncs else "")
         if pacer is not None:
-            late += f", {report.missed} past their period" + (f", {report.triggered} started by a new {tick} sample"
+            late += f", {report.missed} past their period" + (f", {report.triggered} locked to the {tick}'s samples"
                                                               if tick != "timer" else "")
         if report.error is not None:
             reason = " ".join(report.reason.split())
