@@ -15,9 +15,10 @@ There is no TF lookup: a point (or pose) whose header names a frame other than `
 ``world``; empty accepts any) is dropped, as is one with a non-finite coordinate or one beyond the
 controller's own bound (:data:`hsc.control.guard.INPUT_BOUND`, 1e6 m; the controller would refuse
 it and end the run): counted (:attr:`rejected_count`), flagged (:attr:`dropping`), logged at most
-once a second (:mod:`hsc.devices.drops`), :attr:`rejection` says why. The sample's age is that of
-the older of the two points, so the loop's timeout notices when either stream stops or sends only
-bad points.
+once a second (:mod:`hsc.devices.drops`), :attr:`rejection` says why. The sample's age
+(:meth:`sample_age`) is that of the older of the two points, so it grows when either stream stops
+or sends only bad points; the last good points stay in use meanwhile (the closed loop has no
+timeout of its own on the objects, unlike the device and the robots).
 """
 
 from __future__ import annotations
