@@ -14,7 +14,8 @@ send times in their processes, on the system clock) and the arrival times of the
   the send stamps (target: p99 <= 1 ms at 100 Hz);
 - twist-to-command reaction: from the send stamp of the first twist of a step to the first
   command of arm A that moves (any joint above 1e-3 rad/s) after it, at its send and at its
-  arrival here (target: p99 <= 10 ms at 100 Hz, judged at the arrival);
+  arrival here (target: p99 <= 10 ms at 100 Hz, judged at the arrival; a listener that falls
+  behind, as at 250 Hz and more on the 2 cores, inflates the arrival, not the send);
 - late ticks: periods longer than 1.5 periods (a tick that missed its slot), from outside, and
   the count ``hsc run`` prints itself (target: below 1 % at 250 and 500 Hz).
 
@@ -221,6 +222,10 @@ def main() -> int:
     summary = next((line for line in reversed(run.stdout) if "stopped" in line or "error" in line),
                    " ".join(run.stderr[-1:]))
     period = 1.0 / args.control_hz
+    if n1 - n0 < 10:
+        print(f"bench_ros2: hsc run sent {n1 - n0} commands in the measured {args.seconds:g} s\n{run.output()}",
+              file=sys.stderr)
+        return 1
     cmd = np.array(commands[n0:n1])
     sent, arrived, size = cmd[:, 0], cmd[:, 1], cmd[:, 2]
     periods = np.diff(sent)
