@@ -17,26 +17,28 @@ import pytest
 from ros2_support import children, new_domain_id, rclpy_or_skip, ros_env, wait_until
 
 HORIZON = 0.1  # [s] hsc run's default trajectory horizon
-KILL_SPEED = 0.04  # [m/s] SIGKILL once arm A's TCP moves at least this fast
 MAX_DRIFT = 0.015  # [m] the issue's bound on the TCP's motion after the kill
 
 
 class Monitor:
-    """Arm A's joint states and trajectories as they arrive (monotonic time), and the stand-in's status."""
+    """Arm A's joint states (by their header stamps: the robot's system clock), the trajectories (arrival),
+    the stand-in's status; and, while ``twist`` is set, a steady master twist published at 100 Hz."""
 
     def __init__(self, domain_id: int) -> None:
+        from geometry_msgs.msg import TwistStamped
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
         from trajectory_msgs.msg import JointTrajectory
 
-        from hsc.ros2.node import RosNode
+        from hsc.ros2.node import RosNode, qos_command
 
         self.ros = RosNode("test_trajectory_monitor", domain_id=domain_id)
         self.lock = threading.Lock()
         self.states: list[tuple[float, dict[str, float]]] = []
         self.trajectories: list[tuple[float, Any]] = []
         self.sim_status: dict[str, Any] = {}
+        self.twist: np.ndarray | None = None  # (6,) [m/s, rad/s] master frame
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         n = self.ros.node
         n.create_subscription(JointState, "/arm_a/joint_states", self._state, qos)
@@ -44,17 +46,30 @@ class Monitor:
                               self._trajectory, qos)
         n.create_subscription(String, "/sim/status", lambda msg: setattr(self, "sim_status", json.loads(msg.data)),
                               qos)
+        self._twist_cls = TwistStamped
+        self._twist_pub = n.create_publisher(TwistStamped, "/master/twist", qos_command())
+        n.create_timer(0.01, self._publish_twist)
+
+    def _publish_twist(self) -> None:
+        if self.twist is None:
+            return
+        msg = self._twist_cls()
+        self.ros.header(msg.header, "master")
+        t = msg.twist
+        t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = (float(v) for v in self.twist)
+        self._twist_pub.publish(msg)
 
     def _state(self, msg: Any) -> None:
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         with self.lock:
-            self.states.append((time.monotonic(), dict(zip(msg.name, msg.position, strict=True))))
+            self.states.append((stamp, dict(zip(msg.name, msg.position, strict=True))))
 
     def _trajectory(self, msg: Any) -> None:
         with self.lock:
             self.trajectories.append((time.monotonic(), msg))
 
     def tcp(self, arm: Any) -> tuple[np.ndarray, np.ndarray]:
-        """(times (k,), TCP positions (k, 3) [m, world]) of arm A's joint states so far."""
+        """(stamps (k,) [s, system clock], TCP positions (k, 3) [m, world]) of arm A's joint states so far."""
         with self.lock:
             states = list(self.states)
         t = np.array([s[0] for s in states])
@@ -80,52 +95,57 @@ def graph(tmp_path, monkeypatch):
         monitor.close()
 
 
-def _tcp_speed(monitor: Monitor, arm: Any, window: float = 0.1) -> float:
-    t, p = monitor.tcp(arm)
-    if len(t) < 3:
+def _speed(t: np.ndarray, p: np.ndarray, until: float, window: float = 0.1) -> float:
+    """TCP speed [m/s] over the ``window`` of sender time before ``until``."""
+    inside = (t >= until - window) & (t <= until)
+    if inside.sum() < 3:
         return 0.0
-    recent = t >= t[-1] - window
-    k = int(np.argmax(recent))
-    return float(np.linalg.norm(p[-1] - p[k]) / max(t[-1] - t[k], 1e-6))
+    first, last = np.argmax(inside), len(t) - 1 - np.argmax(inside[::-1])
+    return float(np.linalg.norm(p[last] - p[first]) / max(t[last] - t[first], 1e-6))
 
 
 def test_trajectory_mode_moves_the_arm_and_it_stops_by_itself_after_sigkill(graph):
+    """Condition T, a steady master twist (0.12 m/s along x, from the test's own node): arm A moves at its
+    trajectory speed caps; SIGKILL of hsc run in the middle of it, and the TCP, seen through the
+    robot's stamped joint states, moves at most 15 mm more and is at rest 0.5 s later."""
     import hsc
 
     start, monitor = graph
     arm = hsc.paper_system().arm_a
-    robot = start("sim-robot", "sim-robot", "--duration", "90")
-    device = start("sim-device", "sim-device", "--condition", "SHR", "--duration", "90")
-    run = start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--condition", "SHR", "--robot-timeout", "0.5",
-                "--command-out", "trajectory", "--duration", "90")
-    everyone = lambda: robot.alive() and device.alive() and run.alive()  # noqa: E731
-    # killed in the middle of a movement, after at least 1 s of trajectories
-    moving = wait_until(lambda: len(monitor.trajectories) > 100 and _tcp_speed(monitor, arm) > KILL_SPEED, 60.0,
-                        period=0.005, alive=everyone)
-    assert moving, f"arm A never moved at {KILL_SPEED} m/s\n{robot.output()}\n{device.output()}\n{run.output()}"
+    robot = start("sim-robot", "sim-robot", "--duration", "60")
+    run = start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--condition", "T", "--robot-timeout", "0.5",
+                "--command-out", "trajectory", "--duration", "60")
+    monitor.twist = np.array([0.12, 0.0, 0.0, 0.0, 0.0, 0.0])
+    everyone = lambda: robot.alive() and run.alive()  # noqa: E731
+
+    def moving() -> bool:
+        t, p = monitor.tcp(arm)
+        return len(monitor.trajectories) > 60 and len(t) > 10 and _speed(t, p, t[-1], 0.3) > 0.06
+
+    assert wait_until(moving, 60.0, period=0.01, alive=everyone), f"{robot.output()}\n{run.output()}"
     assert any("commands to A trajectory (horizon 0.1 s)" in line for line in run.stdout), run.output()
-    killed = time.monotonic()
+    killed = time.time()  # the joint states' stamps are the robot node's system clock, on this machine
     run.signal(signal.SIGKILL)
     run.wait(10.0)
-    speed_at_kill = _tcp_speed(monitor, arm)
     time.sleep(1.5)
+    monitor.twist = None
     t, p = monitor.tcp(arm)
-    at_kill = p[np.searchsorted(t, killed) - 1]
-    after = t >= killed
-    drift = np.linalg.norm(p[after] - at_kill, axis=1)
-    assert drift.max() <= MAX_DRIFT, f"moved {1e3 * drift.max():.1f} mm after the kill at {speed_at_kill:.3f} m/s"
-    print(f"TCP at {speed_at_kill:.3f} m/s when killed; it moved {1e3 * drift.max():.1f} mm more")
-    # at rest by itself: from 1 s after the kill it moves less than 2 mm in 0.5 s (a contact of the plant may
-    # still settle); a forward velocity controller would have gone on at the speed of the kill
-    late = t >= t[-1] - 0.5
-    assert np.linalg.norm(p[late][-1] - p[late][0]) < 2e-3, "arm A still moves 1 s after the kill"
+    speed = _speed(t, p, killed, 0.3)
+    before = np.searchsorted(t, killed) - 1
+    at_kill = p[before]
+    drift = np.linalg.norm(p[t >= killed] - at_kill, axis=1)
+    print(f"TCP at {speed:.3f} m/s when killed; it moved {1e3 * drift.max():.1f} mm more")
+    assert speed > 0.06, "the arm was not moving when hsc run was killed: the test shows nothing"
+    assert drift.max() <= MAX_DRIFT, f"moved {1e3 * drift.max():.1f} mm after the kill at {speed:.3f} m/s"
+    late = t >= killed + 1.0  # at rest by itself: a forward velocity controller would go on
+    assert late.sum() > 10 and np.linalg.norm(p[late][-1] - p[late][0]) < 1e-3, "arm A still moves 1 s after the kill"
     assert robot.alive() and monitor.sim_status.get("driven_by", {}).get("a") == "trajectory"
     assert monitor.sim_status["rejected"] == {"a": 0, "b": 0}
     # every trajectory sent: the wire names, positions and velocities of 6 joints, the last point at rest
     # within the horizon, times increasing by the control period
     with monitor.lock:
         sent = [msg for _, msg in monitor.trajectories]
-    assert len(sent) > 100
+    assert len(sent) > 60
     for msg in sent:
         assert list(msg.joint_names) == list(arm.joint_names)
         assert msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0
