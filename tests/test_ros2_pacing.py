@@ -182,6 +182,39 @@ def test_a_twist_from_another_node_starts_the_tick_and_the_thread_spins_again(tm
         node.shutdown()
 
 
+def test_callbacks_keep_their_message_info_while_the_spinning_is_taken() -> None:
+    from ros2_support import new_domain_id, rclpy_or_skip
+
+    rclpy_or_skip()
+    from std_msgs.msg import String
+
+    from hsc.ros2.node import RosNode, qos_command
+
+    domain = new_domain_id()
+    node = RosNode("hsc_pacing_info", domain_id=domain)
+    peer = RosNode("pacing_info_peer", domain_id=domain)
+    try:
+        plain: list[str] = []
+        stamped: list[int] = []
+        node.node.create_subscription(String, "/x", lambda m: plain.append(m.data), qos_command())
+        node.node.create_subscription(String, "/x", lambda m, info: stamped.append(info["source_timestamp"]),
+                                      qos_command())
+        pub = peer.node.create_publisher(String, "/x", qos_command())
+        assert peer.wait_for(lambda: pub.get_subscription_count() >= 2, 10.0)
+        spin = node.take_spinning()
+        pub.publish(String(data="a"))
+        ran, end = 0, time.monotonic() + 5.0
+        while ran < 2 and time.monotonic() < end:
+            ran += spin(0.05)
+        node.give_back_spinning()
+        assert ran == 2 and plain == ["a"] and len(stamped) == 1 and stamped[0] > 0
+        pub.publish(String(data="b"))  # the node's own thread again, the callbacks as they were
+        assert node.wait_for(lambda: plain == ["a", "b"] and len(stamped) == 2, 5.0)
+    finally:
+        peer.shutdown()
+        node.shutdown()
+
+
 def test_take_spinning_twice_and_a_wrong_executor_are_refused() -> None:
     from ros2_support import new_domain_id, rclpy_or_skip
 

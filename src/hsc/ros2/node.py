@@ -145,12 +145,18 @@ class RosNode:
         """Stop the executor thread and return ``spin(timeout)``: the caller's thread then waits up
         to ``timeout`` [s] for messages and runs the callback of one that came (``spin`` returns how
         many subscription callbacks ran), with an ``executor`` of :data:`EXECUTORS` ("events":
-        rclpy's EventsExecutor, in C++). Callbacks then never run beside the caller's own work, so
-        they neither delay it nor hold the interpreter lock it needs. :meth:`give_back_spinning`
-        undoes it."""
+        rclpy's EventsExecutor, in C++; "single" instead when a subscription's callback takes the
+        message info, which that executor fails on in this rclpy). Callbacks then never run beside
+        the caller's own work, so they neither delay it nor hold the interpreter lock it needs.
+        :meth:`give_back_spinning` undoes it."""
         if self._taken is not None:
             raise InvalidParameter(f"the spinning of ROS 2 node {self.name!r} is already taken")
-        taken = make_executor(executor, self.context)  # refused before anything changes
+        if executor not in EXECUTORS:  # refused before anything changes
+            raise InvalidParameter(f"executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+        if executor == "events" and any(sub._callback_type is not type(sub._callback_type).MessageOnly
+                                        for sub in self.node.subscriptions):
+            executor = "single"  # rclpy's events executor here fails on a callback taking the message info
+        taken = make_executor(executor, self.context)
         if self._thread is not None:
             self._handed_over = True
             self.executor.wake()
@@ -162,12 +168,9 @@ class RosNode:
         spin_once = taken.spin_once
         ran = [0]
         for sub in self.node.subscriptions:  # counted, so that the caller can tell when none is left
-            def counted(*message: Any, _callback: Any = sub.callback) -> Any:
-                ran[0] += 1
-                return _callback(*message)
-
             self._counted.append((sub, sub.callback))
-            sub.callback = counted
+            sub.callback = _counted(sub.callback, ran, with_info=sub._callback_type is not
+                                    type(sub._callback_type).MessageOnly)
 
         def spin(timeout: float) -> int:
             before = ran[0]
@@ -261,6 +264,23 @@ class RosNode:
 
     def __exit__(self, *exc: object) -> None:
         self.shutdown()
+
+
+def _counted(callback: Any, ran: list[int], with_info: bool) -> Any:
+    """``callback`` counting its calls in ``ran[0]``, with its own arity (rclpy reads from the
+    signature whether a subscription's callback takes the message info too)."""
+    if with_info:
+        def counted_info(message: Any, info: Any) -> Any:
+            ran[0] += 1
+            return callback(message, info)
+
+        return counted_info
+
+    def counted(message: Any) -> Any:
+        ran[0] += 1
+        return callback(message)
+
+    return counted
 
 
 def quaternion_matrix(x: float, y: float, z: float, w: float) -> np.ndarray | None:
