@@ -282,3 +282,14 @@ def test_two_links_of_one_name_are_refused_in_one_line(tmp_path: Path, capsys) -
     assert main(["spheres", str(urdf), "--tool", "tool", "--out", str(tmp_path / "s.toml")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "'l3' is ambiguous" in err
+
+
+def test_collada_without_pycollada_says_what_to_install(tmp_path: Path, monkeypatch) -> None:
+    from hsc import meshes
+
+    real = meshes.find_spec
+    monkeypatch.setattr(meshes, "find_spec", lambda name: None if name == "collada" else real(name))
+    _collada(tmp_path / "box.dae", "1", "Z_UP")
+    with pytest.raises(ModelError, match=r"link 'l1': mesh .*box\.dae: reading Collada meshes needs pycollada: pip "
+                                         r"install 'haptic-shared-control\[sim\]'"):
+        UrdfModel.load(_urdf(tmp_path, "box.dae")).link_shapes()
