@@ -62,7 +62,8 @@ def test_trial_out_must_be_a_writable_folder(capsys, tmp_path: Path) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("x")
     assert "not a folder" in one_line_error(capsys, ["trial", "--out", str(blocker), "--timeout", "0.05"])
-    assert "cannot write" in one_line_error(capsys, ["trial", "--out", str(blocker / "sub"), "--timeout", "0.05"])
+    assert "file is a file, not a folder" in one_line_error(capsys, ["trial", "--out", str(blocker / "sub"),
+                                                                 "--timeout", "0.05"])
     assert blocker.read_text() == "x"
 
 
