@@ -46,9 +46,8 @@ def device_names() -> tuple[str, ...]:
     return ("sim", *backends.DEVICE_BACKENDS)
 
 
-_SECTIONS = {"operator": "the operator's view", "arm_a": "Ros2Robot", "arm_b": "Ros2Robot", "device": "Ros2Device",
-             "objects": "Ros2Objects",
-             "camera": "Ros2Camera", "scene_camera": "Ros2SceneCamera"}
+_SECTIONS = {"arm_a": "Ros2Robot", "arm_b": "Ros2Robot", "device": "Ros2Device", "objects": "Ros2Objects",
+             "camera": "Ros2Camera", "scene_camera": "Ros2SceneCamera", "operator": "the operator's view"}
 
 
 def load_ros2_config(path: str | None) -> dict[str, dict[str, Any]]:
