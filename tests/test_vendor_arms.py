@@ -253,3 +253,22 @@ def test_layout_init_and_the_shr_trial_as_the_table_says(name: str, tmp_path: Pa
     cell = _check_layout(arm, tmp_path, capsys)
     if cell is not None and arm.joints in (6, 7):
         _check_trial(arm, cell, tmp_path)
+
+
+@pytest.mark.parametrize("name", ["so100", "ur5_robot", "panda", "z1"])
+def test_the_chain_length_bounds_the_reach_from_above(name: str) -> None:
+    """B's reach refusal uses the chain's length as an upper bound of the tool's distance from the
+    base: no configuration may reach further (random ones, and the arm stretched at q = 0)."""
+    from hsc.arm import Arm
+    from hsc.arm_roles import chain_length
+
+    arm = BY_NAME.get(name)
+    if arm is None:
+        pytest.skip("example-robot-data is not installed")
+    loaded = Arm.from_urdf(arm.urdf, tool_frame=arm.tool)
+    bound = chain_length(loaded)
+    rng = np.random.default_rng(0)
+    qs = [np.clip(np.zeros(loaded.dof), *loaded.sampling_bounds())] + [loaded.random_configuration(rng)
+                                                                       for _ in range(500)]
+    furthest = max(float(np.linalg.norm(loaded.tool_pose(q)[:3, 3])) for q in qs)
+    assert furthest <= bound + 1e-9 and furthest > 0.6 * bound  # an upper bound, and not a loose one
