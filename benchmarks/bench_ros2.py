@@ -19,6 +19,10 @@ send times in their processes, on the system clock) and the arrival times of the
 - late ticks: periods longer than 1.5 periods (a tick that missed its slot), from outside, and
   the count ``hsc run`` prints itself (target: below 1 % at 250 and 500 Hz).
 
+At 100 Hz the listener also takes ``/hsc/status`` (the tick's own time) and arm A's joint states
+(the robot stand-in's own gaps); faster, it takes only the twists and the commands, as its Python
+executor (about 0.35 ms a message here) would otherwise fall behind and drop commands.
+
     python benchmarks/bench_ros2.py [--control-hz 100] [--seconds 20] [--load] [--hsc-args "--tick timer"]
 
 ``--load`` runs two simulated trials beside the measurement (both cores busy). Arguments after
@@ -132,8 +136,9 @@ def main() -> int:
     parser.add_argument("--hsc-args", default="", help="more arguments for hsc run, as one string")
     parser.add_argument("--seed", type=int, default=0, help="the step device's random rests (default 0)")
     parser.add_argument("--rt-priority", type=int, default=0, metavar="N",
-                        help="hsc run --rt-priority N, and the stand-ins and this listener at SCHED_FIFO N - 1, "
-                        "as real drivers run (default 0: normal scheduling for all)")
+                        help="hsc run --rt-priority N, the stand-ins at SCHED_FIFO N + 1 (a robot's controller "
+                        "or a device's servo is not starved by the loop) and this listener at N - 1 (default 0: "
+                        "normal scheduling for all)")
     parser.add_argument("--device-node", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     device_hz = args.device_hz or (200.0 if args.control_hz <= 200.0 else args.control_hz)
@@ -149,6 +154,7 @@ def main() -> int:
         os.environ[key] = env[key]
     from geometry_msgs.msg import TwistStamped
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray, String
 
     from hsc.ros2.node import RosNode
@@ -170,8 +176,15 @@ def main() -> int:
     def on_status(msg: String) -> None:
         compute.append(json.loads(msg.data)["compute_time"])
 
+    states: list[float] = []  # [s] send stamps of arm A's joint states (the robot stand-in's own timing)
+
+    def on_state(msg: JointState, info: dict) -> None:
+        states.append(info["source_timestamp"] * 1e-9)
+
     node.node.create_subscription(TwistStamped, "/master/twist", on_twist, qos)
-    node.node.create_subscription(String, "/hsc/status", on_status, qos)
+    if args.control_hz <= 100.0:  # faster, the listener (rclpy's Python executor) takes only what it judges
+        node.node.create_subscription(JointState, "/arm_a/joint_states", on_state, qos)
+        node.node.create_subscription(String, "/hsc/status", on_status, qos)
     node.node.create_subscription(Float64MultiArray, "/arm_a/forward_velocity_controller/commands", on_command, qos)
     duration = str(args.seconds + 40.0)
     hsc_bin = str(Path(sys.executable).with_name("hsc"))
@@ -184,7 +197,7 @@ def main() -> int:
                                            "--seed", str(args.seed)], env)
             if args.rt_priority:  # from the start, so that the threads they make inherit it
                 for pid in (robot.proc.pid, device.proc.pid):
-                    fifo(pid, args.rt_priority - 1)
+                    fifo(pid, args.rt_priority + 1)
             run = start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--condition", args.condition,
                         "--control-hz", f"{args.control_hz:g}", "--duration", str(args.seconds + 8.0),
                         "--connect-timeout", "40",
@@ -198,17 +211,18 @@ def main() -> int:
                     print("bench_ros2: hsc run sent no commands within 40 s\n" + run.output(), file=sys.stderr)
                     return 1
                 if args.rt_priority:  # the stand-ins and the listener, every thread they have by now
-                    for pid in (robot.proc.pid, device.proc.pid, os.getpid()):
-                        fifo(pid, args.rt_priority - 1)
+                    for pid in (robot.proc.pid, device.proc.pid):
+                        fifo(pid, args.rt_priority + 1)
+                    fifo(os.getpid(), args.rt_priority - 1)
                 if args.load:
                     loaders = [subprocess.Popen([hsc_bin, "trial", "--condition", "SHR", "--subject", str(i),
                                                  "--out", str(tmp / f"load{i}")], stdout=subprocess.DEVNULL,
                                                 stderr=subprocess.DEVNULL) for i in range(2)]
                     time.sleep(2.0)
                 load0 = os.getloadavg()[0]
-                n0, k0, c0 = len(commands), len(twists), len(compute)
+                n0, k0, c0, s0 = len(commands), len(twists), len(compute), len(states)
                 time.sleep(args.seconds)
-                n1, k1, c1 = len(commands), len(twists), len(compute)
+                n1, k1, c1, s1 = len(commands), len(twists), len(compute), len(states)
                 load1 = os.getloadavg()[0]
                 run.wait(30.0)
             finally:
@@ -252,7 +266,8 @@ def main() -> int:
     hz = f"{args.control_hz:g} Hz"
     loaded = "two simulated trials beside it" if args.load else "nothing of its own beside it"
     if args.rt_priority:
-        loaded += f", SCHED_FIFO {args.rt_priority} (stand-ins and listener {args.rt_priority - 1})"
+        loaded += (f", SCHED_FIFO {args.rt_priority} (stand-ins {args.rt_priority + 1}, "
+                   f"listener {args.rt_priority - 1})")
     print(f"hsc run {args.condition} at {hz} {args.hsc_args}".rstrip()
           + f", {loaded}; load average {load0:.2f} -> {load1:.2f}; device {device_hz:g} Hz, robot {args.robot_hz:g} Hz")
     print(f"  {len(sent)} commands in {args.seconds:g} s, {len(r_arr)} twist steps")
@@ -261,6 +276,9 @@ def main() -> int:
     print(f"  twist -> command, sent         {pct(np.array(reaction_sent))}")
     print(f"  twist -> command, arrived here {pct(r_arr)}")
     print(f"  the tick's own time (status)   {pct(np.array(compute[c0:c1]))}")
+    gaps = np.diff(np.array(states[s0:s1]))
+    if len(gaps):
+        print(f"  robot stand-in's joint states: largest gap between sends {gaps.max() * 1e3:.1f} ms")
     print(f"  late (period > 1.5 T), outside {late_outside} of {len(periods)} "
           f"({100.0 * late_outside / max(1, len(periods)):.2f} %)")
     print(f"  hsc run: {summary.strip()}")
