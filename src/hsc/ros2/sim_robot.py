@@ -73,7 +73,7 @@ from hsc.trial import LIFT_SUCCESS_HEIGHT
 __all__ = ["SimRobotNode", "main"]
 
 STATUS_PERIOD = 0.1  # [s]
-JTC_POSITION_GAIN = 30.0  # [1/s] the follower's position feedback (a JTC's velocity-interface p gain; 33 ms time constant)
+JTC_POSITION_GAIN = 30.0  # [1/s] the follower's position feedback (a JTC's velocity-interface p gain; 33 ms)
 WORLD_FRAME = "world"
 
 _log = logging.getLogger(__name__)
