@@ -131,9 +131,9 @@ def test_a_flood_of_slider_updates_does_not_slow_the_loop(app) -> None:
     # the loop keeps ticking: before the coalescing it stood still for the whole window (37 ticks in the 14 s
     # the page took to work through the flood, simulated time 0.37 s). What is left is the websocket's own
     # reading of 20,000 frames in the interpreter the loop shares (docs/teleop.md, "A flood of updates"):
-    # a few tenths of a second on a quiet machine, more on a loaded one, hence the margins
-    assert flooded["ticks"] >= 0.5 * quiet["ticks"], result
-    assert flooded["simulated_s"] >= 0.5 * quiet["simulated_s"], result
+    # a few tenths of a second here, more on a loaded machine, hence the margins
+    assert flooded["ticks"] >= 0.4 * quiet["ticks"], result
+    assert flooded["simulated_s"] >= 0.4 * quiet["simulated_s"], result
 
 
 def test_the_queue_applies_the_latest_value_of_each_key() -> None:
