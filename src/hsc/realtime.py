@@ -1,10 +1,12 @@
 """The process settings around a real-time loop (``hsc run``; docs/ros2.md, "Timing").
 
-- :func:`frozen_gc`: a full collection, then ``gc.freeze()``: everything allocated up to the
-  loop (the controller, its kernels, the middleware's objects) moves to the permanent
-  generation, so the collector's rare full passes during the loop walk only what the loop itself
-  made since, not the hundreds of thousands of objects of the libraries. The young generations are
-  collected as usual. :func:`frozen_gc` undoes it when the loop ends.
+- :func:`frozen_gc`: ``gc.freeze()``: everything allocated up to the loop (the controller, its
+  kernels, the middleware's objects) moves to the permanent generation, so the collector's rare
+  full passes during the loop walk only what the loop itself made since, not the hundreds of
+  thousands of objects of the libraries. The young generations are collected as usual. There is no
+  full collection first: it takes 0.3-0.4 s here, long enough for the samples of a cell opened just
+  before to go stale; what garbage exists then is kept, once. :func:`frozen_gc` undoes it when the
+  loop ends.
 - :func:`fifo_priority`: ``SCHED_FIFO`` at the given priority (1-99) for every thread of the
   process (the loop's and the middleware's), where the system permits it (root, or
   ``CAP_SYS_NICE``, or an ``rtprio`` limit in limits.conf); the previous policy is restored when
@@ -31,8 +33,7 @@ __all__ = ["check_priority", "fifo_priority", "frozen_gc", "loop_settings"]
 
 @contextlib.contextmanager
 def frozen_gc() -> Iterator[None]:
-    """Collect, freeze what exists, run the block, unfreeze (module docstring)."""
-    gc.collect()
+    """Freeze what exists, run the block, unfreeze (module docstring)."""
     gc.freeze()
     try:
         yield
