@@ -198,7 +198,9 @@ def main() -> int:
             if args.rt_priority:  # from the start, so that the threads they make inherit it
                 for pid in (robot.proc.pid, device.proc.pid):
                     fifo(pid, args.rt_priority + 1)
-            run = start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--condition", args.condition,
+            # velocity commands: the listener measures them on the forward controller's topic
+            run = start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--command-out", "velocity",
+                        "--condition", args.condition,
                         "--control-hz", f"{args.control_hz:g}", "--duration", str(args.seconds + 8.0),
                         "--connect-timeout", "40",
                         *shlex.split(args.hsc_args), *(["--rt-priority", str(args.rt_priority)]

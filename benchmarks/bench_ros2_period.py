@@ -65,7 +65,8 @@ def main() -> int:
         with children(env) as start:
             start("sim-robot", "sim-robot", "--duration", duration)
             start("sim-device", "sim-device", "--condition", args.condition, "--duration", duration)
-            start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--condition", args.condition,
+            start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--command-out", "velocity",
+                  "--condition", args.condition,
                   "--duration", duration, *extra)
             t0 = time.monotonic()
             while len(sent) < 50 and time.monotonic() - t0 < 30.0:

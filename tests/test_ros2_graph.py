@@ -121,7 +121,8 @@ def test_shr_trial_through_ros2_then_robot_lost(graph):
     start, monitor = graph
     robot = start("sim-robot", "sim-robot", "--duration", "90")
     device = start("sim-device", "sim-device", "--condition", "SHR", "--duration", "90")
-    run = start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--condition", "SHR", "--robot-timeout",
+    run = start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--command-out", "velocity", "--condition",
+                "SHR", "--robot-timeout",
                 str(ROBOT_TIMEOUT), "--duration", "90")
     everyone = lambda: robot.alive() and device.alive() and run.alive()  # noqa: E731
     lifted = wait_until(lambda: bool(monitor.sim_status.get("success")), 60.0, alive=everyone)
@@ -164,7 +165,8 @@ def test_device_lost_stops_arm_a_then_ctrl_c_stops_both(graph):
     start, monitor = graph
     robot = start("sim-robot", "sim-robot", "--duration", "60")
     device = start("sim-device", "sim-device", "--condition", "SHR", "--duration", "60")
-    run = start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--condition", "SHR", "--robot-timeout",
+    run = start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--command-out", "velocity", "--condition",
+                "SHR", "--robot-timeout",
                 str(ROBOT_TIMEOUT), "--duration", "60")
     everyone = lambda: robot.alive() and device.alive() and run.alive()  # noqa: E731
     # the monitor must see the twist stream too before the kill (its discovery can lag hsc's)

@@ -56,11 +56,11 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--view-yaw", type=float, default=None, metavar="DEG",
                      help="the operator's view: the device's axes turned this much about the world's z (default 0: "
                      "device x, y, z = world x, y, z); [operator] R_world_master in --ros2-config gives any rotation")
-    run.add_argument("--command-out", choices=("velocity", "trajectory"), default="velocity",
-                     help="with --robot ros2: what the arms are sent: joint velocities to a forward velocity "
-                     "controller (default; the arm keeps the last one if hsc dies) or short trajectories ending at "
-                     "rest to a joint_trajectory_controller (the arm stops by itself within the horizon; "
-                     "docs/ros2.md); [arm_a]/[arm_b] command_out in --ros2-config wins")
+    run.add_argument("--command-out", choices=("velocity", "trajectory"), default=None,
+                     help="with --robot ros2: what the arms are sent: short trajectories ending at rest to a "
+                     "joint_trajectory_controller (the default: the arm stops by itself within the horizon if hsc "
+                     "dies) or joint velocities to a forward velocity controller (which keeps the last one); "
+                     "[arm_a]/[arm_b] command_out in --ros2-config wins (docs/ros2.md)")
     run.add_argument("--trajectory-horizon", type=float, default=0.1,
                      help="with --command-out trajectory: the last point's time ahead [s], at most 0.2 (default 0.1)")
     run.add_argument("--device-timeout", type=float, default=0.05,

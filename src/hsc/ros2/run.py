@@ -278,7 +278,9 @@ def _command_outputs(system: Any, args: Any, ros_options: dict[str, Any], period
     outputs: dict[str, dict[str, Any]] = {"arm_a": {}, "arm_b": {}}
     for section, which, arm in (("arm_a", "a", system.arm_a), ("arm_b", "b", system.arm_b)):
         options = ros_options.get(section, {})
-        mode = options.get("command_out", getattr(args, "command_out", "velocity"))
+        # trajectories by default on real (ROS 2) arms: they stop by themselves when hsc does (docs/ros2.md)
+        default = getattr(args, "command_out", None) or ("trajectory" if args.robot == "ros2" else "velocity")
+        mode = options.get("command_out", default)
         if mode not in COMMAND_OUTS:
             raise InvalidParameter(f"[{section}] command_out must be one of {', '.join(COMMAND_OUTS)}, got {mode!r}")
         if mode == "velocity":
