@@ -13,7 +13,9 @@ velocities of both arms, the cue) in absolute terms and relative to the command'
                                                    [--workers 2]
 
 Closed-loop trials cannot be compared tick by tick after the first difference (a trial is chaotic:
-any change, however small, moves a later grasp); on the same inputs they can.
+any change, however small, moves a later grasp); on the same inputs they can. In TR and T (teleoperation
+without cues) neither the stiffness bound nor the far descent runs: their commands are the same by
+construction, and the default leaves them out.
 """
 
 from __future__ import annotations
@@ -92,16 +94,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--subjects", type=int, default=15)
     parser.add_argument("--population", default="paper")
-    parser.add_argument("--conditions", default=",".join(c.name for c in ALL_CONDITIONS))
+    parser.add_argument("--conditions", default=",".join(c.name for c in ALL_CONDITIONS if c.name not in ("TR", "T")))
     parser.add_argument("--workers", type=int, default=1)
     args = parser.parse_args()
     start = time.perf_counter()
     every: dict[str, list[np.ndarray]] = {}
     jobs = [(c, s, args.population) for c in args.conditions.split(",") for s in range(args.subjects)]
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        for result in pool.map(_run_job, jobs):
+        for job, result in zip(jobs, pool.map(_run_job, jobs), strict=True):
             for key, values in result.items():
                 every.setdefault(key, []).append(values)
+            print(f"  {job[0]:4s} subject {job[1]:2d}: {len(result['qdot_a'])} ticks, largest qdot_a difference "
+                  f"{result['qdot_a'].max():.2e} rad/s, cue {result['force'].max():.2e}", flush=True)
     print(f"{args.subjects} subjects x {len(args.conditions.split(','))} conditions ({args.population}), "
           f"{sum(len(v) for v in every['qdot_a'])} ticks, {time.perf_counter() - start:.0f} s")
     units = {"qdot_a": "rad/s", "qdot_b": "rad/s", "force": "N or N m", "qdot_a_rel": "of |qdot_a|",
