@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import hsc
+import hsc.placement_rows
 from hsc.robots import ROBOTS_DIR, viper
 from hsc.robots.dh import dh_chain, homogeneous
 from hsc.spheres import LinkSpheres, SphereModel
@@ -135,7 +136,7 @@ def test_kinematics_without_live_pinocchio_views(system: hsc.DualArmSystem, monk
     spheres = SphereModel(tuple(LinkSpheres(ls.link, ls.centres + rng.normal(0.0, 0.05, ls.centres.shape), ls.radii)
                                 for ls in paper.sphere_model.links))
     live = hsc.Arm(paper.model, paper.tool_frame, spheres, name="live", T_world_base=paper.T_world_base)
-    monkeypatch.setattr(hsc.arm, "_placement_view", lambda *args: None)
+    monkeypatch.setattr(hsc.placement_rows, "_placement_view", lambda *args: None)
     arm = hsc.Arm(paper.model, paper.tool_frame, spheres, name="copying", T_world_base=paper.T_world_base)
     arm._J_live = None
     assert not arm._joint_rows.live and not arm._tool_rows.live

@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from hsc.arm import Arm
+from hsc.cell_geometry import B_ABOVE, MIN_SETBACK, TARGET
 from hsc.errors import LayoutError
 
 __all__ = ["A_MIN_DOF", "B_MIN_DOF", "b_reach_needed", "chain_length", "require_role", "role_problem",
@@ -45,8 +46,6 @@ def chain_length(arm: Arm) -> float:
 
 def b_reach_needed() -> float:
     """[m] the least distance from B's base origin to its camera's home in the cell of hsc layout init."""
-    from hsc.layout_init import B_ABOVE, MIN_SETBACK, TARGET
-
     base = np.array([TARGET[0] + 0.08, MIN_SETBACK, 0.0])  # the nearest base hsc layout init places
     camera = TARGET + np.array([0.0, 0.0, B_ABOVE])
     return float(np.linalg.norm(camera - base))

@@ -23,10 +23,10 @@ from typing import cast
 
 import numpy as np
 
-from hsc import _cost_kernels, _hessian_kernels
+from hsc import _cost_kernels
 from hsc.arm import Arm, ArmKinematics
+from hsc.cost_curvature import CurvatureOfH
 from hsc.environment import Box, Environment, Plane
-from hsc.errors import InvalidConfiguration
 from hsc.params import (
     BarrierParams,
     CollisionParams,
@@ -36,8 +36,6 @@ from hsc.params import (
     SelfCollisionParams,
     SingularityParams,
 )
-
-USER_TERM_STEP = 1e-5  # [rad] one-sided difference step of a user term's gradient (hessian_a_times)
 
 
 def barrier(x: np.ndarray, p: BarrierParams) -> tuple[np.ndarray, np.ndarray]:
@@ -350,7 +348,7 @@ class _FusedPlan:
                 cast(np.ndarray, slot.get("pairs", np.zeros((2, 0), dtype=np.intp))))
 
 
-class ConstraintCost:
+class ConstraintCost(CurvatureOfH):
     """H(q_a, q_b) (eq 6): the sum of a list of :class:`CostTerm` from shared kinematic snapshots.
 
     ``terms`` default to :func:`default_terms` (h_J and h_S of both arms, h_C, plus h_E per arm and
@@ -447,42 +445,6 @@ class ConstraintCost:
         return _cost_kernels.grad_a_many(
             self.arm_a.kinematics_many(Q_a),
             self._snapshot(kin_b), plan.data[0], plan.data[1], plan.obstacles, plan.plan, plan.shapes)
-
-    def hessian_a_times(self, kin_a: ArmKinematics, kin_b: ArmKinematics, V: np.ndarray,
-                        skip: float = 0.0) -> np.ndarray:
-        """d^2 H / dq_a^2 V (n_a, m) for the directions V (n_a, m), arm B fixed at ``kin_b``: the
-        directional derivatives of dH/dq_a along each column, computed analytically from the snapshots
-        (hsc._hessian_kernels, which documents the maths; the controller's stiffness bound and far-phase
-        descent). With user terms in the list (no compiled second derivative), theirs are one-sided
-        differences of their gradient of step USER_TERM_STEP / |column| (the built-in ones stay analytic).
-        ``skip`` [J] > 0 leaves out the sphere pairs of h_C and an h_S whose barrier value is below it
-        (hsc._hessian_kernels, "Skipped terms")."""
-        V = np.ascontiguousarray(V, dtype=float)
-        n = self.arm_a.dof
-        if V.ndim != 2 or V.shape[0] != n:
-            raise InvalidConfiguration(f"directions must be an ({n}, m) array, got shape {V.shape}")
-        out = np.zeros((n, V.shape[1]))
-        plan = self._plan
-        if plan.indices:
-            if kin_a.J_spatial is None:
-                raise InvalidConfiguration("the snapshot of arm A has no spatial Jacobian (Arm.kinematics gives it)")
-            arm = self.arm_a
-            spatial = (kin_a.J_spatial, np.ascontiguousarray(kin_a.T_world_tool[:3, 3]), arm.tool_columns,
-                       arm.sphere_columns)
-            out += _hessian_kernels.hessian_a_times(self._snapshot(kin_a), self._snapshot(kin_b), spatial,
-                                                    plan.data[0], plan.data[1], plan.obstacles, plan.plan,
-                                                    plan.shapes, V, float(skip))
-        for i in self._others:
-            term = self._term_list[i]
-            g0 = self._checked(term, kin_a, kin_b).grad_a
-            for k in range(V.shape[1]):
-                norm = float(np.linalg.norm(V[:, k]))
-                if norm < 1e-12:
-                    continue
-                h = USER_TERM_STEP / norm
-                g1 = self._checked(term, self.arm_a.kinematics(kin_a.q + h * V[:, k]), kin_b).grad_a
-                out[:, k] += (g1 - g0) / h
-        return out
 
     def _fused(self, kin_a: ArmKinematics, kin_b: ArmKinematics) -> tuple:
         """The compiled call: (H, dH/dq_a, dH/dq_b, per-term values, margins, violation flags)."""

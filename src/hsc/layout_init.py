@@ -48,6 +48,7 @@ import numpy as np
 
 from hsc.arm import Arm
 from hsc.arm_roles import require_role
+from hsc.cell_geometry import B_ABOVE, BELT_TOP, CUBE, MIN_SETBACK, TARGET
 from hsc.errors import HscError, LayoutError
 from hsc.ik import solve_tool_pose_restarts
 from hsc.layout import PAPER_LAYOUT, load_layout
@@ -55,19 +56,14 @@ from hsc.robots import ROBOTS_DIR
 from hsc.tool_mount import finger_joints, mounted_urdf
 from hsc.urdf_model import UrdfModel
 
-BELT_TOP = 0.2  # [m] the paper's belt top
-CUBE = np.array([-0.05, 0.0, 0.225])  # [m] the paper's cube centre
-TARGET = np.array([0.12, 0.03, 0.26])  # [m] the paper's parallelepiped centre
 SETBACK_SHARES = (0.6, 0.5, 0.4, 0.3)  # base set back from the object by this share of the reach, tried in turn
 # (setback share, height [m] of A's base) tried in turn: the shares above on the floor, then a long arm set
 # further back (its elbow folds into the belt or the floor nearer), then A on a pedestal (a short arm)
 PLACEMENTS = (*((share, 0.0) for share in SETBACK_SHARES), (0.7, 0.0), (0.8, 0.0),
               *((share, height) for height in (0.2, 0.4) for share in SETBACK_SHARES))
-MIN_SETBACK = 0.35  # [m] from the belt's centre line
 # [m] home: A's tool frame from the cube (tried in turn: above it, then back toward A and higher, clear of
 # B's camera), B's above the target
 A_HOME_OFFSETS = ((0.0, 0.0, 0.15), (0.0, -0.15, 0.2), (0.0, -0.2, 0.3), (-0.15, -0.2, 0.3))
-B_ABOVE = 0.3
 PAPER_B = {"urdf": "viper650.urdf", "spheres": "viper650_spheres.toml", "tool_frame": "camera_optical",
            "flange_frame": "flange", "base_xyz": [0.2, 0.55, 0.0], "base_rpy": [0.0, 0.0, -math.pi / 2]}
 
