@@ -36,6 +36,11 @@ def compile_controller() -> None:
         observation = hsc.Observation(q_a, q_b, objects["cube"].position, objects["parallelepiped"].position)
         for _ in range(3):
             controller.step(observation, np.full(6, 0.01))
+    # grad_qA H at other configurations of A (no longer on the tick's path; public, and the difference checks')
+    q_a, q_b = system.configuration("home")
+    kin_b = system.arm_b.kinematics(q_b)
+    system.cost.grad_a_at(q_a, kin_b)
+    system.cost.grad_a_at_many(np.array([q_a, q_a]), kin_b)
 
 
 def compile_simulation() -> None:
