@@ -96,17 +96,21 @@ def main() -> None:
     parser.add_argument("--population", default="paper")
     parser.add_argument("--conditions", default=",".join(c.name for c in ALL_CONDITIONS if c.name not in ("TR", "T")))
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--only", default=None, metavar="COND:SUBJECT,...",
+                        help="just these trials, e.g. SHR:4,S:2 (instead of --conditions x --subjects)")
     args = parser.parse_args()
     start = time.perf_counter()
     every: dict[str, list[np.ndarray]] = {}
     jobs = [(c, s, args.population) for c in args.conditions.split(",") for s in range(args.subjects)]
+    if args.only:
+        jobs = [(c, int(s), args.population) for c, s in (item.split(":") for item in args.only.split(","))]
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
         for job, result in zip(jobs, pool.map(_run_job, jobs), strict=True):
             for key, values in result.items():
                 every.setdefault(key, []).append(values)
             print(f"  {job[0]:4s} subject {job[1]:2d}: {len(result['qdot_a'])} ticks, largest qdot_a difference "
                   f"{result['qdot_a'].max():.2e} rad/s, cue {result['force'].max():.2e}", flush=True)
-    print(f"{args.subjects} subjects x {len(args.conditions.split(','))} conditions ({args.population}), "
+    print(f"{len(jobs)} trials ({args.population}), "
           f"{sum(len(v) for v in every['qdot_a'])} ticks, {time.perf_counter() - start:.0f} s")
     units = {"qdot_a": "rad/s", "qdot_b": "rad/s", "force": "N or N m", "qdot_a_rel": "of |qdot_a|",
              "force_rel": "of |f|"}

@@ -11,7 +11,7 @@ from hsc.control.guidance import guidance_force
 from hsc.control.limits import JointRateLimiter
 from hsc.control.operator_arm import operator_arm_command
 from hsc.control.status import ControlStatus, Mode
-from hsc.control.stiffness import SKIP_SHARE, channel_map, channel_scaling, rendered_stiffness, used_columns
+from hsc.control.stiffness import HESSIAN_STEP, channel_map, channel_scaling, rendered_stiffness
 from hsc.devices.master_dynamics import MasterDevice
 from hsc.errors import InvalidParameter
 from hsc.trial import STUDY_PARAMS
@@ -452,38 +452,34 @@ def test_compiled_step_equals_the_numpy_form_bit_for_bit(with_range):
         assert any(f[3] for f in flags_seen)
 
 
-def test_the_analytic_stiffness_equals_the_difference_steps_within_their_truncation_error(study_system):
-    """K of the stiffness bound from the analytic Hessian-vector products (ConstraintCost.hessian_a_times)
-    against the one-sided difference steps of grad_qA H it replaced (step 1e-5 rad / |column|): they
-    differ by no more than twice the difference steps' own truncation error (one-sided minus central
-    differences, O(h)), and the analytic K is nearer to central differences of step 1e-6 than the
-    one-sided ones are. A zero column of G gets a zero Hessian column."""
+def test_rendered_stiffness_batch_equals_column_by_column(study_system):
+    """rendered_stiffness takes all its difference steps in one grads_at call (the compiled batch of
+    ConstraintCost.grad_a_at_many): K equals, bitwise, one grad_a_at per column of G (the former loop),
+    a zero column of G included (no step, a zero Hessian column)."""
     cost, arm_a, arm_b = study_system.cost, study_system.arm_a, study_system.arm_b
-    kin_a, kin_b = arm_a.kinematics(Q_A), arm_b.kinematics(Q_B)
-    grad0 = cost.evaluate(kin_a, kin_b).grad_a
+    kin_b = arm_b.kinematics(Q_B)
+    grad0 = cost.evaluate(arm_a.kinematics(Q_A), kin_b).grad_a
     G = np.random.default_rng(8).normal(0.0, 3.0, (6, 6))
     G[:, 4] = 0.0
-    used = used_columns(G)
-    assert used == [0, 1, 2, 3, 5]
+    HG = np.zeros_like(G)
+    for i in range(6):
+        g = G[:, i]
+        norm = float(np.sqrt(g @ g))
+        if norm < 1e-12:
+            continue
+        h = HESSIAN_STEP / norm
+        HG[:, i] = (cost.grad_a_at(Q_A + h * g, kin_b) - grad0) / h
+    K = 0.7 * (G.T @ HG)
+    want = 0.5 * (K + K.T)
+    calls = []
 
-    def differences(h_rad: float, central: bool) -> np.ndarray:
-        HG = np.zeros_like(G)
-        for i in used:
-            g = G[:, i]
-            h = h_rad / float(np.sqrt(g @ g))
-            ahead = cost.grad_a_at(Q_A + h * g, kin_b)
-            behind = cost.grad_a_at(Q_A - h * g, kin_b) if central else grad0
-            HG[:, i] = (ahead - behind) / (h * (2.0 if central else 1.0))
-        K = 0.7 * (G.T @ HG)
-        return 0.5 * (K + K.T)
+    def grads_at(Q):
+        calls.append(Q.shape)
+        return cost.grad_a_at_many(Q, kin_b)
 
-    analytic = rendered_stiffness(G, used, cost.hessian_a_times(kin_a, kin_b, G[:, used]), 0.7)
-    one_sided, central = differences(1e-5, False), differences(1e-6, True)
-    truncation = np.abs(one_sided - central).max()
-    assert np.abs(analytic - one_sided).max() <= 2.0 * truncation
-    assert np.abs(analytic - central).max() < 0.2 * truncation
-    assert np.abs(analytic).max() > 1.0  # H curves along these directions: the comparison means something
-    assert np.all(analytic[4] == 0.0) and np.all(analytic[:, 4] == 0.0)
+    got = rendered_stiffness(G, grads_at, grad0, Q_A, 0.7)
+    assert calls == [(5, 6)] and np.array_equal(got, want)
+    assert np.abs(want).max() > 1.0  # H curves along these directions: the comparison means something
 
 
 # SR, subject 0, seed 0 at t = 15.8 s (tests/test_control.py): far phase at A's joint-limit barrier; in SHR
@@ -494,13 +490,12 @@ FAR_CUBE = np.array([-4.99718434e-02, -1.17208624e-05, 2.24999219e-01])
 
 
 def _law_one_step_at_a_time(controller, obs, u_m, law):
-    """Arm A's law, cue and S of a tick as separate evaluations: the descent's curvature by its own
-    ConstraintCost.hessian_a_times call, then the law again with the limited descent, then the stiffness
-    bound (rendered_stiffness on the law's channel, another call), then the law again through S."""
+    """Arm A's law, cue and S of a tick as separate evaluations: the descent's difference step by
+    ConstraintCost.grad_a_at, then the law again with the limited descent, then the stiffness bound
+    (rendered_stiffness on the law's channel), then the law again through S."""
     system, params = controller.system, controller.params
     kin_a, kin_b = system.arm_a.kinematics(obs.q_a), system.arm_b.kinematics(obs.q_b)
-    evaluation = system.cost.evaluate(kin_a, kin_b)
-    g, skip = evaluation.grad_a, SKIP_SHARE * evaluation.value
+    g = system.cost.evaluate(kin_a, kin_b).grad_a
 
     box = controller._joint_box(obs.q_a)  # the speeds toward the joint limits the law yields to
 
@@ -513,14 +508,15 @@ def _law_one_step_at_a_time(controller, obs, u_m, law):
     if law is Mode.FAR:
         rot = a.inverse[:, 3:]
         d = rot @ (rot.T @ g)
-        curvature = float(d @ system.cost.hessian_a_times(kin_a, kin_b, d[:, None], skip=skip)[:, 0])
+        h = HESSIAN_STEP / float(np.sqrt(d @ d))
+        curvature = float(d @ (system.cost.grad_a_at(obs.q_a + h * d, kin_b) - g)) / h
         factor = min(1.0, float(g @ d) / curvature / (params.k_A2 * controller.control_period))
         if factor < 1.0:
             grad_law, descent_limited = factor * g, True
             a = law_at(u_m, grad_law)
     G, k = channel_map(law, first, params, None, False)
-    used = used_columns(G)
-    K = rendered_stiffness(G, used, system.cost.hessian_a_times(kin_a, kin_b, G[:, used], skip=skip), params.k_M / k)
+    K = rendered_stiffness(G, lambda Q: np.array([system.cost.grad_a_at(q, kin_b) for q in Q]), g, obs.q_a,
+                           params.k_M / k)
     S, limited = channel_scaling(K, controller._stiffness_bound)
     if limited:
         a = law_at(S @ u_m, grad_law)
@@ -531,26 +527,25 @@ def _law_one_step_at_a_time(controller, obs, u_m, law):
 
 
 @pytest.mark.parametrize("where", ["far", "near"])
-def test_the_tick_batches_its_curvatures_and_equals_them_one_at_a_time(study_system, where, monkeypatch):
-    """SharedController.step takes the far descent's curvature and the stiffness bound's in one
-    hessian_a_times call (A, and so d and G, do not depend on u_m or on the descended gradient) and runs
-    the law at most twice: the law, cue and S equal separate calls for each (each column of the product
-    is computed on its own), to rounding."""
+def test_the_tick_batches_its_difference_steps_and_equals_them_one_at_a_time(study_system, where, monkeypatch):
+    """SharedController.step takes the far descent's step and the stiffness bound's steps in one
+    grad_a_at_many call (A, and so d and G, do not depend on u_m or on the descended gradient) and runs
+    the law at most twice: the law, cue and S equal, bitwise, the separate evaluations of the steps."""
     q_a, q_b, cube = (FAR_QA, FAR_QB, FAR_CUBE) if where == "far" else (Q_A, Q_B, CUBE)
     obs = hsc.Observation(q_a, q_b, cube, BOX)
     cost = study_system.cost
     batches = []
-    hessian_a_times = cost.hessian_a_times
+    grad_a_at_many = cost.grad_a_at_many
 
-    def counted(kin_a, kin_b, V, skip=0.0):
-        batches.append(np.shape(V))
-        return hessian_a_times(kin_a, kin_b, V, skip=skip)
+    def counted(Q, kin_b):
+        batches.append(np.shape(Q))
+        return grad_a_at_many(Q, kin_b)
 
     for u_m in np.random.default_rng(3).normal(0.0, 0.03, (3, 6)):
         controller = hsc.SharedController(study_system, hsc.Condition.parse("SHR"))
         batches.clear()
         with monkeypatch.context() as patch:
-            patch.setattr(cost, "hessian_a_times", counted)
+            patch.setattr(cost, "grad_a_at_many", counted)
             cmd = controller.step(obs, u_m)
         law = cmd.interface.mode
         assert law is (Mode.FAR if where == "far" else Mode.NEAR)
@@ -558,12 +553,10 @@ def test_the_tick_batches_its_curvatures_and_equals_them_one_at_a_time(study_sys
         qdot, raw, S, descent_limited = _law_one_step_at_a_time(controller, obs, u_m, law)
         assert descent_limited == (where == "far") == (ControlStatus.A_DESCENT_STEP_LIMITED in cmd.status)
         used = 3 if law is Mode.FAR else 4  # the master axes the channel uses (hsc.control.stiffness)
-        assert batches == [(6, (1 if where == "far" else 0) + used)]  # the descent's direction first
-        # to rounding: the compiled loops over the directions are vectorised differently for different
-        # numbers of columns, so a column's last bits may differ between one batch and separate calls
-        np.testing.assert_allclose(cmd.qdot_a_law, qdot, rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(cmd.unsaturated_force, raw, rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(cmd.channel_scaling, S, rtol=1e-12, atol=1e-15)
+        assert batches == [((1 if where == "far" else 0) + used, 6)]  # the descent's step first
+        assert np.array_equal(cmd.qdot_a_law, qdot)
+        assert np.array_equal(cmd.unsaturated_force, raw)
+        assert np.array_equal(cmd.channel_scaling, S)
 
 
 def test_the_controller_status_carries_each_limiters_flags(study_system):

@@ -36,11 +36,12 @@ def compile_controller() -> None:
         observation = hsc.Observation(q_a, q_b, objects["cube"].position, objects["parallelepiped"].position)
         for _ in range(3):
             controller.step(observation, np.full(6, 0.01))
-    # grad_qA H at other configurations of A (no longer on the tick's path; public, and the difference checks')
+    # the cost's public curvature API: grad_qA H at other configurations of A, and the analytic products
     q_a, q_b = system.configuration("home")
     kin_b = system.arm_b.kinematics(q_b)
     system.cost.grad_a_at(q_a, kin_b)
     system.cost.grad_a_at_many(np.array([q_a, q_a]), kin_b)
+    system.cost.hessian_a_times(system.arm_a.kinematics(q_a), kin_b, np.eye(6)[:, :2], skip=1e-12)
 
 
 def compile_simulation() -> None:

@@ -41,12 +41,12 @@ from hsc.control.limits import (
 from hsc.control.operator_arm import LOCKED_AXES, ModeSwitch, OperatorCommand, operator_arm_command
 from hsc.control.status import ControlStatus, Mode
 from hsc.control.stiffness import (
-    SKIP_SHARE,
+    HESSIAN_STEP,
     channel_map,
     channel_scaling,
-    rendered_stiffness,
+    difference_steps,
     stiffness_bound,
-    used_columns,
+    stiffness_from_differences,
 )
 from hsc.costs import CostEvaluation
 from hsc.devices.profiles import DeviceProfile
@@ -71,12 +71,14 @@ DEFAULT_CONTROL_PERIOD = 0.01  # [s] the paper's 100 Hz control loop (sec. IV-A)
 
 
 class _StiffnessChannel(NamedTuple):
-    """The stiffness bound's map of a tick: G (n_a, 6), its gain k and the columns that are not zero
-    (hsc.control.stiffness.channel_map, used_columns)."""
+    """The stiffness bound's map of a tick: G (n_a, 6), its gain k, the columns stepped, their steps
+    h (m, 1) and the stepped configurations Q (m, n_a) (hsc.control.stiffness.channel_map, difference_steps)."""
 
     G: np.ndarray
     k: float
     used: list[int]
+    h: np.ndarray
+    Q: np.ndarray
 
 
 _vector = bounded_vector  # inputs: finite and |entry| <= INPUT_BOUND (hsc.control.guard)
@@ -250,16 +252,16 @@ class SharedController:
                    if law is Mode.FAR and self.params.k_A2 > 0.0 and not too_close else None)
         channel = (self._stiffness_channel(law, a, too_close, observation.q_a)
                    if self.condition.haptics and self.params.stiffness_bound else None)
-        curvatures = self._curvatures(kin_a, kin_b, cost.value, descent, channel)
-        first = 0 if descent is None else 1  # the channel's columns follow the descent's
-        factor = 1.0 if descent is None else self._descent_step_factor(descent, curvatures[:, 0])
+        grads = self._difference_gradients(observation.q_a, kin_b, descent, channel)
+        first = 0 if descent is None else 1  # the channel's rows follow the descent's
+        factor = 1.0 if descent is None else self._descent_step_factor(descent, grads[0], cost.grad_a)
         grad_law = cost.grad_a  # the gradient the law of arm A descends (far phase: step-limited)
         if factor < 1.0:
             grad_law = factor * cost.grad_a
             status |= _A_DESCENT_STEP_LIMITED
         S = None
         if self.condition.haptics and channel is not None:
-            S = self._channel_scaling(channel, curvatures[:, first:])
+            S = self._channel_scaling(channel, grads[first:], cost.grad_a)
             if S is not None:
                 status |= _CUE_STIFFNESS_LIMITED
         if factor < 1.0 or S is not None:  # the law again, with the limited descent and through S
@@ -384,20 +386,22 @@ class SharedController:
     def _stiffness_channel(self, law: Mode, a: OperatorCommand, too_close: bool,
                            q_a: np.ndarray) -> _StiffnessChannel:
         """The stiffness bound's channel map G and gain k of this tick (hsc.control.stiffness.channel_map)
-        and the columns of G that are not zero (used_columns)."""
+        and its difference steps from ``q_a`` (difference_steps)."""
         G, k = channel_map(law, a, self.params, self.R_world_master, too_close)
-        return _StiffnessChannel(G, k, used_columns(G))
+        used, h, Q = difference_steps(G, np.asarray(q_a, dtype=float))
+        return _StiffnessChannel(G, k, used, h, Q)
 
-    def _channel_scaling(self, channel: _StiffnessChannel, HG_used: np.ndarray) -> np.ndarray | None:
+    def _channel_scaling(self, channel: _StiffnessChannel, grads: np.ndarray,
+                         grad_a: np.ndarray) -> np.ndarray | None:
         """S of hsc.control.stiffness for this tick, or None when no direction exceeds the bound;
-        ``HG_used``: d^2 H / dq_A^2 times the channel's used columns of G (:meth:`_curvatures`)."""
-        K = rendered_stiffness(channel.G, channel.used, HG_used, self.params.k_M / channel.k)
+        ``grads``: grad_qA H at the channel's difference steps (:meth:`_difference_gradients`)."""
+        K = stiffness_from_differences(channel.G, channel.used, channel.h, grads, grad_a, self.params.k_M / channel.k)
         S, limited = channel_scaling(K, self._stiffness_bound)
         return S if limited else None
 
-    def _descent_direction(self, a: OperatorCommand, grad_a: np.ndarray) -> tuple[np.ndarray, float] | None:
-        """The far phase's descent direction d (n_a,) and its slope g.d (see :meth:`_descent_step_factor`),
-        or None when it does not descend (no factor)."""
+    def _descent_direction(self, a: OperatorCommand, grad_a: np.ndarray) -> tuple[np.ndarray, float, float] | None:
+        """The far phase's descent direction d (n_a,), its slope g.d and the difference step h along it
+        [rad / |d|] (see :meth:`_descent_step_factor`), or None when it does not descend (no factor)."""
         rot = a.inverse[:, 3:]
         g = np.asarray(grad_a, dtype=float)
         d = rot @ (rot.T @ g)
@@ -405,37 +409,40 @@ class SharedController:
         norm = float(np.sqrt(d @ d))
         if slope <= 0.0 or norm < 1e-12:
             return None
-        return d, slope
+        return d, slope, HESSIAN_STEP / norm
 
-    def _curvatures(self, kin_a: ArmKinematics, kin_b: ArmKinematics, H: float,
-                    descent: tuple[np.ndarray, float] | None, channel: _StiffnessChannel | None) -> np.ndarray:
-        """d^2 H / dq_A^2 (B as observed this tick) times the descent direction d (the first column when
-        ``descent`` is given), then times the used columns of the ``channel``'s G: one analytic
-        ConstraintCost.hessian_a_times call (hsc._hessian_kernels), leaving out the sphere pairs below
-        SKIP_SHARE x H. No direction: an empty (n_a, 0) array."""
-        columns = []
+    def _difference_gradients(self, q_a: np.ndarray, kin_b: ArmKinematics,
+                              descent: tuple[np.ndarray, float, float] | None,
+                              channel: _StiffnessChannel | None) -> np.ndarray:
+        """grad_qA H (m, n_a), B as observed this tick, at q_a + h d (the descent's step, the first row
+        when ``descent`` is given), then at the stiffness bound's steps along the used columns of the
+        ``channel``'s G; in one ConstraintCost.grad_a_at_many batch (each row is grad_a_at of that
+        configuration to the last bit). No step: an empty (0, n_a) array."""
+        q_a = np.asarray(q_a, dtype=float)
+        rows = []
         if descent is not None:
-            columns.append(descent[0][:, None])
+            d, _slope, h = descent
+            rows.append((q_a + h * d)[None, :])
         if channel is not None and channel.used:
-            columns.append(channel.G[:, channel.used])
-        if not columns:
-            return np.empty((kin_a.q.shape[0], 0))
-        V = np.concatenate(columns, axis=1)
-        return self.system.cost.hessian_a_times(kin_a, kin_b, V, skip=SKIP_SHARE * H)
+            rows.append(channel.Q)
+        if not rows:
+            return np.empty((0, q_a.shape[0]))
+        return self.system.cost.grad_a_at_many(np.concatenate(rows), kin_b)
 
-    def _descent_step_factor(self, descent: tuple[np.ndarray, float], Hd: np.ndarray) -> float:
+    def _descent_step_factor(self, descent: tuple[np.ndarray, float, float], g_h: np.ndarray,
+                             grad_a: np.ndarray) -> float:
         """Factor <= 1 on the far phase's orientation descent (eq 13) so that one sampled step does not
         overshoot the minimum of H along it (docs/control.md, "The far phase's orientation descent").
 
-        The descent moves the joints by dq = -k_A2 T d per tick, d = A Z A^T grad H (``descent``: d and
-        g.d of :meth:`_descent_direction`; ``Hd`` = Hess d, :meth:`_curvatures`). Along d, H is locally
-        H(q) - alpha g.d + alpha^2 / 2 d^T Hess d; its minimum is at alpha* = g.d / (d^T Hess d). A step
-        k_A2 T > alpha* overshoots it, and beyond 2 alpha* the sampled descent diverges: near a barrier
-        (curvature ~ 1 / dist^(beta+2)) the orientation then flips between the joint-speed limits every
-        tick. The factor caps k_A2 T at alpha*.
+        The descent moves the joints by dq = -k_A2 T d per tick, d = A Z A^T grad H (``descent``: d, g.d
+        and the step h of :meth:`_descent_direction`; ``g_h`` = grad H at q_a + h d). Along d, H is
+        locally H(q) - alpha g.d + alpha^2 / 2 d^T Hess d; its minimum is at alpha* = g.d / (d^T Hess d)
+        (Hess d by one difference of grad H along d). A step k_A2 T > alpha* overshoots it, and beyond
+        2 alpha* the sampled descent diverges: near a barrier (curvature ~ 1 / dist^(beta+2)) the
+        orientation then flips between the joint-speed limits every tick. The factor caps k_A2 T at alpha*.
         """
-        d, slope = descent
-        curvature = float(d @ Hd)
+        d, slope, h = descent
+        curvature = float(d @ (g_h - grad_a)) / h
         if not math.isfinite(curvature) or curvature <= 0.0:
             return 1.0
         alpha = slope / curvature

@@ -29,16 +29,16 @@ skew-symmetric interconnection of eqs 21-23 is unchanged and the power balance
 ``u_m^T f + grad H^T qdot_A = 0`` still holds exactly. Only directions whose stiffness exceeds
 the bound are scaled, each by the square root of the excess; the others pass unchanged.
 
-The Hessian is taken along the columns of G only: analytic Hessian-vector products of H with
-respect to q_A (hsc._hessian_kernels, one compiled call for the used master axes: 6 in TELEOP, 4 in
-NEAR, 3 in FAR; until issue 30 they were one-sided differences of grad_qA H of step 1e-5 rad, one
-gradient evaluation per axis). The term of K from the change of G itself with q_A (geometric
-stiffness) is left out: along the trial it stays below 5 % of the Hessian term.
+The Hessian is taken along the columns of G only (one-sided differences of grad_qA H, one
+gradient evaluation per used master axis: 6 in TELEOP, 4 in NEAR, 3 in FAR). The term of K from
+the change of G itself with q_A (geometric stiffness) is left out: along the trial it stays below
+5 % of the Hessian term.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -47,9 +47,7 @@ from hsc.control.operator_arm import S_TRANSLATION, SELECTION, OperatorCommand
 from hsc.control.status import Mode
 from hsc.params import ControlParams
 
-# the curvature leaves out the sphere pairs (and an h_S) whose barrier value is below this share of H
-# (hsc._hessian_kernels, "Skipped terms": below 1e-8 H |g| on the product in the paper's scene)
-SKIP_SHARE = 1e-12
+HESSIAN_STEP = 1e-5  # [rad] joint-space length of each difference step
 
 
 def channel_map(mode: Mode, command: OperatorCommand, params: ControlParams,
@@ -68,18 +66,42 @@ def channel_map(mode: Mode, command: OperatorCommand, params: ControlParams,
     return k * (A @ (S_TRANSLATION @ T)), k
 
 
-def used_columns(G: np.ndarray) -> list[int]:
-    """The columns of G whose norm is not below 1e-12 (a NaN column counts: the curvature refuses it);
-    the others get a zero Hessian column (master axes the mode does not use)."""
-    return [i for i in range(G.shape[1]) if not math.sqrt(float(G[:, i] @ G[:, i])) < 1e-12]
+def rendered_stiffness(G: np.ndarray, grads_at: Callable[[np.ndarray], np.ndarray], grad0: np.ndarray,
+                       q_a: np.ndarray, gain_ratio: float) -> np.ndarray:
+    """K (6, 6), symmetric part of (k_M / k) G^T Hess G, Hess by one-sided differences along G's columns.
+
+    ``grads_at(Q)`` returns grad_qA H (m, n_a) at the configurations Q (m, n_a) (arm B fixed; all the
+    steps in one call); ``grad0`` at q_a. A column of G below 1e-12 gets no step (its Hessian column is 0).
+    The two halves, for a caller that batches these steps with others: :func:`difference_steps` and
+    :func:`stiffness_from_differences`.
+    """
+    used, h, Q = difference_steps(G, q_a)
+    grads = grads_at(Q) if used else None
+    return stiffness_from_differences(G, used, h, grads, grad0, gain_ratio)
 
 
-def rendered_stiffness(G: np.ndarray, used: list[int], HG_used: np.ndarray, gain_ratio: float) -> np.ndarray:
-    """K (6, 6), symmetric part of (k_M / k) G^T Hess G, from ``HG_used`` = d^2 H / dq_A^2 G[:, used]
-    (n_a, len(used)), the analytic Hessian-vector products (ConstraintCost.hessian_a_times)."""
+def difference_steps(G: np.ndarray, q_a: np.ndarray) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """The columns of G that get a difference step (norm not below 1e-12; a NaN column is stepped and
+    refused by the configuration check), their step lengths h (m, 1) [rad / |column|] and the stepped
+    configurations ``q_a + h * G[:, used].T`` (m, n_a) of :func:`rendered_stiffness`."""
+    used, steps = [], []
+    for i in range(G.shape[1]):
+        g = G[:, i]
+        norm = math.sqrt(float(g @ g))
+        if not norm < 1e-12:
+            used.append(i)
+            steps.append(HESSIAN_STEP / norm)
+    h = np.array(steps)[:, None]
+    return used, h, q_a + h * G[:, used].T
+
+
+def stiffness_from_differences(G: np.ndarray, used: list[int], h: np.ndarray, grads: np.ndarray | None,
+                               grad0: np.ndarray, gain_ratio: float) -> np.ndarray:
+    """K (6, 6) of :func:`rendered_stiffness` from grad_qA H ``grads`` (m, n_a) at the rows of
+    :func:`difference_steps` (None when no column is used) and ``grad0`` at q_a."""
     HG = np.zeros_like(G)
     if used:
-        HG[:, used] = HG_used
+        HG[:, used] = ((grads - grad0) / h).T  # column i: (grad_i - grad0) / h_i
     K = gain_ratio * (G.T @ HG)
     return 0.5 * (K + K.T)
 
