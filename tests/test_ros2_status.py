@@ -63,7 +63,8 @@ def test_no_joint_at_a_limit_is_an_empty_list_and_every_field_stays(system) -> N
     assert data["blocks"] == []
     assert set(data) == {"t", "tick", "mode", "H", "d_min", "status", "flags", "device_lost", "clutch", "gripper",
                          "u_m", "wrench", "qdot_a", "qdot_b", "q_a", "q_b", "tcp_a", "tcp_a_rotvec", "compute_time",
-                         "blocks"}
+                         "blocks", "device_forces"}
+    assert data["device_forces"] is None  # a device without a force status
     assert data["tick"] == 3 and data["mode"] == record.command.mode.value
     # the joints read and arm A's TCP there, as a pendant shows them
     np.testing.assert_allclose(data["q_a"], q_a, atol=1e-6)
@@ -82,3 +83,15 @@ def test_block_entries_keep_every_direction_in_order() -> None:
         {"joint": 5, "name": "wrist_rotate", "limit": "upper", "directions": [], "autonomy_yielded": True,
          "text": "arm A joint 6 (wrist_rotate) at its upper limit: the autonomous part of the law yields to it"}]
     assert block_entries(()) == []
+
+
+def test_the_devices_force_status_is_in_the_status(system) -> None:
+    """With a Force Dimension device, /hsc/status says whether it renders the cue and why not."""
+    from hsc.devices.forcedimension import DeviceStatus
+
+    q_a = system.configuration("home")[0]
+    record = limit_record(system, "SHR", list(q_a), [0.0] * 6)
+    braked = json.loads(json.dumps(status_data(record, DeviceStatus(True, True, 2))))["device_forces"]
+    assert braked == {"rendering": False, "forces_on": True, "brake_on": True, "force_off_cause": 2}
+    on = status_data(record, DeviceStatus(True, False, 0))["device_forces"]
+    assert on["rendering"] is True and on["force_off_cause"] == 0

@@ -173,7 +173,7 @@ def _run(args: Any) -> int:
         if node is not None:
             from hsc.ros2.status import StatusPublisher
 
-            status = StatusPublisher(node, (system.arm_a.joint_names, system.arm_b.joint_names))
+            status = StatusPublisher(node, (system.arm_a.joint_names, system.arm_b.joint_names), device=device)
 
         from hsc.tank import EnergyTank
 

@@ -12,7 +12,9 @@
   (0-based index into q_a), ``name``, ``limit`` ("upper" or "lower"), ``directions`` (the master
   axes among "v_x" ... "w_z" whose commanded motion the joint blocks; empty when the autonomy
   yields and the command goes on), ``autonomy_yielded`` and ``text`` (one line saying it); an empty
-  list when no joint is at a limit.
+  list when no joint is at a limit; ``device_forces``: with a Force Dimension device, whether it renders
+  the cue (``rendering``, ``forces_on``, ``brake_on``, ``force_off_cause``, read by its servo every
+  tick), else None.
 - ``/hsc/commands`` (``sensor_msgs/JointState``): the commanded joint velocities of both arms in
   ``velocity`` [rad/s] and the measured positions they were computed from in ``position`` [rad];
   names ``<arm>/<joint>``. The header stamp is that of arm A's joint-state message the tick used
@@ -48,13 +50,14 @@ class StatusPublisher:
 
     def __init__(self, node: RosNode, joint_names: tuple[tuple[str, ...], tuple[str, ...]],
                  arm_names: tuple[str, str] = ("arm_a", "arm_b"), prefix: str = "/hsc",
-                 master_frame: str = "master") -> None:
+                 master_frame: str = "master", device: Any = None) -> None:
         from geometry_msgs.msg import WrenchStamped
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
 
         self.ros = node
         self.master_frame = master_frame
+        self.device = device  # a backend with a force ``status`` (the Force Dimension device's), or None
         self._types = (String, JointState, WrenchStamped)
         n = node.node
         qos = qos_command()
@@ -67,7 +70,10 @@ class StatusPublisher:
     def publish(self, record: Any) -> None:
         String, JointState, WrenchStamped = self._types
         msg = String()
-        msg.data = json.dumps(status_data(record))
+        device_status = getattr(self.device, "status", None)
+        if device_status is not None and not hasattr(device_status, "rendering"):  # another backend's "status"
+            device_status = None
+        msg.data = json.dumps(status_data(record, device_status))
         self._status.publish(msg)
 
         js = JointState()
@@ -86,9 +92,10 @@ class StatusPublisher:
         self.published += 1
 
 
-def status_data(record: Any) -> dict[str, Any]:
+def status_data(record: Any, device_status: Any = None) -> dict[str, Any]:
     """The JSON object ``/hsc/status`` carries for the :class:`hsc.loop.TickRecord` ``record``
-    (module docstring; JSON-able: numbers, strings, booleans, lists, None)."""
+    (module docstring; JSON-able: numbers, strings, booleans, lists, None); ``device_status`` the
+    device's force status at the tick (hsc.devices.forcedimension.DeviceStatus), or None."""
     command = record.command
     cost = command.cost
     status = int(command.status)
@@ -106,6 +113,10 @@ def status_data(record: Any) -> dict[str, Any]:
         "tcp_a_rotvec": None if command.T_world_tool_a is None else _round(so3_log(command.T_world_tool_a[:3, :3])),
         "compute_time": round(float(record.compute_time), 6),
         "blocks": block_entries(command.blocks),
+        # whether the device renders the cue: forces on, brake off, and why not (None: a device without it)
+        "device_forces": None if device_status is None else {
+            "rendering": bool(device_status.rendering), "forces_on": bool(device_status.forces_on),
+            "brake_on": bool(device_status.brake_on), "force_off_cause": int(device_status.force_off_cause)},
     }
 
 
