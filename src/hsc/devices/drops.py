@@ -22,7 +22,7 @@ import threading
 import time
 from collections.abc import Callable
 
-__all__ = ["LOG_INTERVAL", "Drops"]
+__all__ = ["LOG_INTERVAL", "Drops", "ReportsDrops"]
 
 LOG_INTERVAL = 1.0  # [s] at most one log line per backend this often
 
@@ -61,3 +61,24 @@ class Drops:
     def accept(self) -> None:
         """The newest message was good: the flag goes down (the count stays)."""
         self.dropping = False
+
+
+class ReportsDrops:
+    """What a backend with a :class:`Drops` (``self.drops``) says of its dropped messages."""
+
+    drops: Drops
+
+    @property
+    def rejection(self) -> str | None:
+        """Why the last dropped message was dropped, or None."""
+        return self.drops.last
+
+    @property
+    def rejected_count(self) -> int:
+        """Messages dropped since the start."""
+        return self.drops.count
+
+    @property
+    def dropping(self) -> bool:
+        """Whether the newest message was dropped (the status flag; a good one clears it)."""
+        return self.drops.dropping

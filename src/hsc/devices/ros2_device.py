@@ -40,7 +40,7 @@ import numpy as np
 from hsc.control.guard import INPUT_BOUND
 from hsc.devices.backends import DeviceContext, keyword_options
 from hsc.devices.base import DeviceSample
-from hsc.devices.drops import Drops
+from hsc.devices.drops import Drops, ReportsDrops
 from hsc.devices.profiles import DeviceProfile
 from hsc.devices.saturation import saturate_wrench
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
@@ -62,7 +62,7 @@ def _beyond(values: list[float]) -> str | None:
     return None
 
 
-class Ros2Device:
+class Ros2Device(ReportsDrops):
     """``Ros2Device(profile, *, node=None, twist_topic="/master/twist", buttons_topic="/master/buttons",
     wrench_topic="/master/wrench", locks_topic="/master/axis_locks", pose_topic=None, clutch_button=0,
     gripper_button=1, frame_id="master", renders_force=True, open_timeout=5.0, clock=time.monotonic)``.
@@ -153,16 +153,6 @@ class Ros2Device:
     def _reject(self, why: str) -> None:
         self.drops.drop(why)
 
-    @property
-    def rejected_count(self) -> int:
-        """Messages dropped since the start (twists, buttons, poses)."""
-        return self.drops.count
-
-    @property
-    def dropping(self) -> bool:
-        """Whether the newest twist was dropped (the status flag; a good twist clears it)."""
-        return self.drops.dropping
-
     def _on_twist(self, msg: Any) -> None:
         arrived = self._clock()
         frame = msg.header.frame_id
@@ -213,11 +203,6 @@ class Ros2Device:
     def sample_age(self, now: float) -> float:
         sample = self._sample
         return math.inf if sample is None else now - sample.stamp
-
-    @property
-    def rejection(self) -> str | None:
-        """Why the last dropped message was dropped, or None."""
-        return self.drops.last
 
     # -- outputs
     def _publish_wrench(self, f: np.ndarray) -> None:

@@ -33,7 +33,7 @@ import numpy as np
 
 from hsc.control.guard import INPUT_BOUND
 from hsc.devices.base import ObjectSample
-from hsc.devices.drops import Drops
+from hsc.devices.drops import Drops, ReportsDrops
 from hsc.errors import DeviceLost, DeviceUnavailable
 from hsc.ros2.node import RosNode, qos_state, quaternion_matrix
 from hsc.validation import nonnegative_number
@@ -43,7 +43,7 @@ __all__ = ["Ros2Objects"]
 _LOG = logging.getLogger(__name__)
 
 
-class Ros2Objects:
+class Ros2Objects(ReportsDrops):
     """``Ros2Objects(*, node=None, object_topic="/hsc/object_a", target_topic="/hsc/target_b",
     held_topic="/hsc/object_held", world_frame="world", open_timeout=5.0, clock=time.monotonic)``.
 
@@ -173,18 +173,3 @@ class Ros2Objects:
         if not self._complete():
             return math.inf
         return now - self._oldest()
-
-    @property
-    def rejection(self) -> str | None:
-        """Why the last dropped message was dropped, or None."""
-        return self.drops.last
-
-    @property
-    def rejected_count(self) -> int:
-        """Messages dropped since the start."""
-        return self.drops.count
-
-    @property
-    def dropping(self) -> bool:
-        """Whether the newest point was dropped (the status flag; a good point clears it)."""
-        return self.drops.dropping

@@ -53,7 +53,7 @@ import numpy as np
 from hsc.control.command_horizon import DEFAULT_HORIZON, HorizonTrajectory, TrajectoryPoints
 from hsc.control.guard import INPUT_BOUND
 from hsc.devices.base import JointSample
-from hsc.devices.drops import Drops
+from hsc.devices.drops import Drops, ReportsDrops
 from hsc.errors import DeviceError, DeviceLost, DeviceUnavailable, InvalidConfiguration, InvalidParameter
 from hsc.ros2.node import RosNode, qos_command, qos_state, stamp_seconds
 from hsc.validation import JOINT_BOUND, nonnegative_number
@@ -67,7 +67,7 @@ _LOG = logging.getLogger(__name__)
 FINAL_COMMAND_GRACE = 0.05  # [s] close() waits this long after the final zero command
 
 
-class Ros2Robot:
+class Ros2Robot(ReportsDrops):
     """``Ros2Robot(arm, name="arm_a", *, node=None, state_topic=None, command_topic=None,
     gripper_topic="", joint_names=None, open_timeout=5.0, clock=time.monotonic, command_out="velocity",
     trajectory_topic=None, horizon=0.1, rate_limits=None, period=None)``.
@@ -267,21 +267,6 @@ class Ros2Robot:
     def sample_age(self, now: float) -> float:
         sample = self._sample
         return math.inf if sample is None else now - sample.stamp
-
-    @property
-    def rejection(self) -> str | None:
-        """Why the last dropped joint-state message was dropped, or None."""
-        return self.drops.last
-
-    @property
-    def rejected_count(self) -> int:
-        """Joint-state messages dropped since the start."""
-        return self.drops.count
-
-    @property
-    def dropping(self) -> bool:
-        """Whether the newest joint state of this arm was dropped (the status flag)."""
-        return self.drops.dropping
 
     # -- commands out
     def trajectory_speed_caps(self) -> np.ndarray | None:
