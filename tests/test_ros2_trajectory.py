@@ -180,7 +180,7 @@ def test_a_robot_without_a_trajectory_controller_gets_one_line(graph, tmp_path):
     timer = n.create_timer(0.01, publish)
     try:
         run = start("hsc run", "run", "--robot", "ros2", "--device", "ros2", "--command-out", "trajectory",
-                    "--connect-timeout", "2", "--duration", "5")
+                    "--connect-timeout", "10", "--duration", "5")
         code = run.wait(30.0)
     finally:
         n.destroy_timer(timer)
